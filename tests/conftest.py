@@ -1,0 +1,29 @@
+import os
+import pathlib
+
+import jax
+import pytest
+
+jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_numpy_rank_promotion", "raise")
+jax.config.update("jax_numpy_dtype_promotion", "strict")
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+def cmu_data_dir() -> pathlib.Path | None:
+    """The CMU walking data: $LOCOJAX_CMU_DATA, else ../shared/data/cmu beside the repo."""
+    explicit = os.environ.get("LOCOJAX_CMU_DATA")
+    path = pathlib.Path(explicit) if explicit else REPO.parent / "shared" / "data" / "cmu"
+    return path if path.is_dir() else None
+
+
+@pytest.fixture(scope="session")
+def cmu_dir() -> pathlib.Path:
+    path = cmu_data_dir()
+    if path is None:
+        msg = "CMU data not found: set LOCOJAX_CMU_DATA or place it at ../shared/data/cmu"
+        if os.environ.get("CI") == "true":
+            pytest.fail(msg + " (CI=true: the data must be present)")
+        pytest.skip(msg)
+    return path
