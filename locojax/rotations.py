@@ -1,0 +1,486 @@
+r"""Rotations: Euler angles <-> rotation matrix <-> unit quaternion (wxyz) <-> exponential map.
+
+All functions are JAX (jit / vmap / grad safe), accept NumPy or JAX input and work on
+arbitrary leading batch dimensions: vectors ``(..., 3)``, matrices ``(..., 3, 3)`` and
+quaternions ``(..., 4)``.
+
+Conventions (method.md section 2)
+---------------------------------
+* Rotation matrices act on column vectors and map child-frame coordinates to
+  parent-frame coordinates: ``v_parent = R @ v_child``.
+* Quaternions are **scalar first**, ``q = [w, x, y, z]`` (the ``_wxyz`` in every name);
+  ``q`` and ``-q`` are the same rotation. SciPy's ``Rotation.as_quat`` is ``xyzw``.
+* Euler angles are **intrinsic Tait-Bryan** angles as in BVH: the order string lists
+  the axes in the order the channels appear, so ``order="ZYX"`` with angles
+  ``(a, b, c)`` is ``R = Rz(a) @ Ry(b) @ Rx(c)``. This equals SciPy's
+  ``Rotation.from_euler("ZYX", ...)`` (upper case = intrinsic). Units are never
+  implied: every Euler function takes a required keyword ``degrees``.
+* Exponential map (Grassia 1998): a vector ``v = theta * u`` (angle ``theta`` in
+  radians about the unit axis ``u``) with
+  ``exp(v) = [cos(theta/2), sin(theta/2) u]`` (wxyz) and
+  ``log(q) = 2 atan2(|q_v|, q_w) q_v / |q_v|`` after choosing the sign of ``q`` with
+  ``q_w >= 0``, so the log map returns angles in ``[0, pi]``. It equals SciPy's
+  ``as_rotvec``.
+
+Gradient safety
+---------------
+Functions such as ``sin(theta/2)/theta`` are smooth at ``theta = 0`` but their direct
+formulas give ``0/0`` there, and ``|v| = sqrt(v.v)`` has an infinite derivative at 0.
+Below a small threshold they switch to a Taylor series. A single ``jnp.where`` is not
+enough: the gradient flows through *both* branches and ``0 * nan = nan``, so the
+exact branch is fed a harmless dummy input in the small-angle region (the
+"double-where" trick) and its NaN never appears.
+"""
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+__all__ = [
+    "euler_to_matrix",
+    "matrix_to_euler",
+    "euler_to_quat_wxyz",
+    "quat_wxyz_to_euler",
+    "matrix_to_quat_wxyz",
+    "quat_wxyz_to_matrix",
+    "quat_wxyz_multiply",
+    "quat_wxyz_conjugate",
+    "quat_wxyz_normalize",
+    "expmap_to_quat_wxyz",
+    "quat_wxyz_to_expmap",
+    "expmap_to_matrix",
+    "matrix_to_expmap",
+    "euler_to_expmap",
+    "expmap_to_euler",
+    "make_expmap_continuous",
+    "make_quat_continuous",
+    "TAIT_BRYAN_ORDERS",
+]
+
+_HIGHEST = jax.lax.Precision.HIGHEST
+
+#: The six Tait-Bryan orders accepted by the Euler functions (case-insensitive).
+TAIT_BRYAN_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+
+# Taylor-branch thresholds on theta^2 (radians^2). With the series truncated after the
+# theta^4 term the truncation error is ~theta^6 / 6e5 < 1e-18 at theta^2 = 1e-4, below
+# float64 resolution, for the values and (one power lower) their derivatives.
+_SMALL_SQ = 1e-4
+
+
+# ----------------------------------------------------------------------------- checks
+
+
+def _as_float(x, name: str, trailing: tuple[int, ...], func: str) -> Array:
+    """``x`` as a floating JAX array whose trailing dims are ``trailing``, else ValueError."""
+    x = jnp.asarray(x)
+    if not jnp.issubdtype(x.dtype, jnp.floating):
+        x = x.astype(jnp.result_type(float))
+    k = len(trailing)
+    if x.ndim < k or tuple(x.shape[x.ndim - k :]) != trailing:
+        want = "(..., " + ", ".join(map(str, trailing)) + ")"
+        raise ValueError(f"{func}: `{name}` must have shape {want}, got shape {tuple(x.shape)}")
+    return x
+
+
+def _parse_order(order, func: str) -> tuple[int, int, int]:
+    if not isinstance(order, str):
+        raise ValueError(
+            f"{func}: `order` must be a string of three distinct axis letters such as 'ZYX', got {order!r}"
+        )
+    up = order.upper()
+    if up not in TAIT_BRYAN_ORDERS:
+        raise ValueError(
+            f"{func}: unknown rotation `order` {order!r}; use one of the Tait-Bryan orders "
+            f"{', '.join(TAIT_BRYAN_ORDERS)} (case-insensitive, intrinsic, in channel order)"
+        )
+    return tuple("XYZ".index(ch) for ch in up)  # type: ignore[return-value]
+
+
+def _check_degrees(degrees, func: str) -> bool:
+    if not isinstance(degrees, (bool, np.bool_)):
+        raise ValueError(f"{func}: `degrees` must be True or False, got {degrees!r}")
+    return bool(degrees)
+
+
+# ---------------------------------------------------------------------- small helpers
+
+
+def _safe_norm(x: Array, axis: int = -1) -> tuple[Array, Array, Array]:
+    """(|x|^2, |x| with a finite gradient at 0, mask |x|^2 > 0)."""
+    sq = jnp.sum(x * x, axis=axis)
+    pos = sq > 0
+    # double-where: sqrt's derivative is infinite at 0, so differentiate sqrt(1) there.
+    n = jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
+    return sq, n, pos
+
+
+def _axis_matrix(axis: int, theta: Array) -> Array:
+    """Elementary rotation about coordinate axis ``axis`` by ``theta`` rad, (..., 3, 3)."""
+    c, s = jnp.cos(theta), jnp.sin(theta)
+    o, z = jnp.ones_like(theta), jnp.zeros_like(theta)
+    if axis == 0:
+        rows = [[o, z, z], [z, c, -s], [z, s, c]]
+    elif axis == 1:
+        rows = [[c, z, s], [z, o, z], [-s, z, c]]
+    else:
+        rows = [[c, -s, z], [s, c, z], [z, z, o]]
+    return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
+
+
+def _axis_quat(axis: int, theta: Array) -> Array:
+    """Quaternion (wxyz) of the rotation about coordinate axis ``axis`` by ``theta`` rad."""
+    half = 0.5 * theta
+    z = jnp.zeros_like(theta)
+    comps = [jnp.cos(half), z, z, z]
+    comps[1 + axis] = jnp.sin(half)
+    return jnp.stack(comps, axis=-1)
+
+
+def _qmul(q1: Array, q2: Array) -> Array:
+    w1, x1, y1, z1 = jnp.moveaxis(q1, -1, 0)
+    w2, x2, y2, z2 = jnp.moveaxis(q2, -1, 0)
+    return jnp.stack(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ],
+        axis=-1,
+    )
+
+
+def _q2m(q: Array) -> Array:
+    sq, n, pos = _safe_norm(q)
+    q = q / jnp.where(pos, n, 1.0)[..., None]
+    w, x, y, z = jnp.moveaxis(q, -1, 0)
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    rows = [
+        [1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)],
+        [2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)],
+        [2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)],
+    ]
+    return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
+
+
+def _m2q(R: Array) -> Array:
+    # Shepperd (1978): of the four algebraically equivalent formulas, use the one built
+    # on the largest of 4w^2, 4x^2, 4y^2, 4z^2 (their sum is 4, so the largest is >= 1
+    # and the normalisation below never divides by ~0). Only the *selected* unnormalised
+    # vector is normalised, so the unselected formulas (which may be 0) never produce a
+    # NaN value or gradient.
+    r00, r01, r02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
+    r10, r11, r12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
+    r20, r21, r22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
+    tw = 1 + r00 + r11 + r22
+    tx = 1 + r00 - r11 - r22
+    ty = 1 - r00 + r11 - r22
+    tz = 1 - r00 - r11 + r22
+    cand_w = jnp.stack([tw, r21 - r12, r02 - r20, r10 - r01], axis=-1)  # = 4w q
+    cand_x = jnp.stack([r21 - r12, tx, r01 + r10, r02 + r20], axis=-1)  # = 4x q
+    cand_y = jnp.stack([r02 - r20, r01 + r10, ty, r12 + r21], axis=-1)  # = 4y q
+    cand_z = jnp.stack([r10 - r01, r02 + r20, r12 + r21, tz], axis=-1)  # = 4z q
+    case = jnp.argmax(jnp.stack([tw, tx, ty, tz], axis=-1), axis=-1)[..., None]
+    t = jnp.where(case == 0, cand_w, jnp.where(case == 1, cand_x, jnp.where(case == 2, cand_y, cand_z)))
+    t = t / jnp.sqrt(jnp.sum(t * t, axis=-1, keepdims=True))
+    return _canonical(t)
+
+
+def _canonical(q: Array) -> Array:
+    """Sign choice q_w >= 0 (q and -q are the same rotation)."""
+    return jnp.where(q[..., :1] < 0, -q, q)
+
+
+def _exp(v: Array) -> Array:
+    theta2, theta, pos = _safe_norm(v)
+    small = theta2 < _SMALL_SQ
+    # double-where: the exact branch sees theta = 1 in the small-angle region so
+    # sin(theta/2)/theta (0/0 at theta = 0) never enters the gradient.
+    th = jnp.where(small, 1.0, theta)
+    w = jnp.where(small, 1 - theta2 / 8 + theta2 * theta2 / 384, jnp.cos(th / 2))
+    # sin(theta/2)/theta = 1/2 - theta^2/48 + theta^4/3840 - ...
+    k = jnp.where(small, 0.5 - theta2 / 48 + theta2 * theta2 / 3840, jnp.sin(th / 2) / th)
+    return jnp.concatenate([w[..., None], k[..., None] * v], axis=-1)
+
+
+def _log(q: Array) -> Array:
+    q = _canonical(q)
+    w, qv = q[..., 0], q[..., 1:]
+    n2, n, pos = _safe_norm(qv)
+    # Near theta = 0 (|q_v| -> 0 with w ~ |q|): 2 atan2(n, w)/n = (2/w)(1 - r/3 + r^2/5),
+    # r = n^2/w^2 ~ (theta/2)^2; truncation error r^3/7 < 2e-19 for r < 1e-6. atan2
+    # (not acos) keeps the map accurate and differentiable near pi, where w -> 0.
+    small = n2 < 1e-6 * w * w
+    ws = jnp.where(small, w, 1.0)
+    r = n2 / (ws * ws)
+    taylor = (2.0 / ws) * (1 - r / 3 + r * r / 5)
+    ns = jnp.where(small, 1.0, n)
+    wb = jnp.where(small, 1.0, w)
+    exact = 2 * jnp.arctan2(ns, wb) / ns
+    k = jnp.where(small, taylor, exact)
+    return k[..., None] * qv
+
+
+def _euler_to_rad(angles: Array, degrees: bool) -> Array:
+    return jnp.deg2rad(angles) if degrees else angles
+
+
+def _m2e(R: Array, axes: tuple[int, int, int]) -> Array:
+    i, j, k = axes
+    # parity: +1 for the cyclic orders (XYZ, YZX, ZXY), -1 for the others.
+    s = 1.0 if (j - i) % 3 == 1 else -1.0
+    # Row i of R = R_i(a) R_j(b) R_k(c) depends on b, c only: R[i,k] = s sin b and
+    # (R[i,i], R[i,j]) = cos b (cos c, -s sin c), so cos b = hypot(R[i,i], R[i,j]) >= 0
+    # and b = atan2(s R[i,k], cos b) lies in [-pi/2, pi/2] (accurate near +-pi/2,
+    # unlike asin).
+    cb2 = R[..., i, i] ** 2 + R[..., i, j] ** 2
+    pos = cb2 > 0
+    cb = jnp.where(pos, jnp.sqrt(jnp.where(pos, cb2, 1.0)), 0.0)
+    b = jnp.arctan2(s * R[..., i, k], cb)
+    # First angle a from column k: (R[j,k], R[k,k]) = cos b (-s sin a, cos a).
+    # At gimbal lock (cos b ~ 0) that column carries no information about a; there only
+    # a + s c (b = +pi/2) or a - s c (b = -pi/2) is defined, and the split chosen here
+    # puts all of it in a: column j gives (R[j,j], s R[k,j]) = (cos, sin)(a +- s c), and
+    # c (from the residual below) comes out ~0.
+    gimbal = cb <= 64 * jnp.finfo(R.dtype).eps
+    ya = jnp.where(gimbal, s * R[..., k, j], -s * R[..., j, k])
+    xa = jnp.where(gimbal, R[..., j, j], R[..., k, k])
+    # atan2(0, 0) has a NaN gradient: feed (0, 1) where both are exactly zero.
+    zero = (ya == 0) & (xa == 0)
+    a = jnp.arctan2(ya, jnp.where(zero, 1.0, xa))
+    # Last angle c from the residual M = R_i(a)^T R = R_j(b) R_k(c), whose row j is
+    # row j of R_k(c): (M[j,j], s M[j,i]) = (cos c, sin c). Computing c from a (rather
+    # than from R alone) makes the round trip reproduce R to rounding error even near
+    # gimbal lock, where a itself is ill-conditioned (Day 2012, "Euler angles from a
+    # rotation matrix", Insomniac Games).
+    ca, sa = jnp.cos(a), jnp.sin(a)
+    mji = ca * R[..., j, i] + s * sa * R[..., k, i]
+    mjj = ca * R[..., j, j] + s * sa * R[..., k, j]
+    yc, xc = s * mji, mjj
+    zero_c = (yc == 0) & (xc == 0)
+    c = jnp.arctan2(yc, jnp.where(zero_c, 1.0, xc))
+    return jnp.stack([a, b, c], axis=-1)
+
+
+# ----------------------------------------------------------------------------- public
+
+
+@eqx.filter_jit
+def euler_to_matrix(
+    angles: Float[ArrayLike, "*batch 3"], order: str, *, degrees: bool
+) -> Float[Array, "*batch 3 3"]:
+    r"""Intrinsic Tait-Bryan Euler angles to a rotation matrix.
+
+    ``order="ZYX"``, ``angles = (a, b, c)`` gives ``R = Rz(a) @ Ry(b) @ Rx(c)``: the BVH
+    convention for channels listed ``Zrotation Yrotation Xrotation``. ``R`` maps child-frame
+    vectors to the parent frame, ``v_parent = R v_child``.
+
+    **Arguments:** ``angles`` (..., 3) in degrees if ``degrees`` else radians; ``order`` one
+    of ``TAIT_BRYAN_ORDERS`` (case-insensitive); ``degrees`` (required keyword).
+    """
+    axes = _parse_order(order, "euler_to_matrix")
+    degrees = _check_degrees(degrees, "euler_to_matrix")
+    ang = _euler_to_rad(_as_float(angles, "angles", (3,), "euler_to_matrix"), degrees)
+    Ra, Rb, Rc = (_axis_matrix(ax, ang[..., n]) for n, ax in enumerate(axes))
+    return jnp.matmul(jnp.matmul(Ra, Rb, precision=_HIGHEST), Rc, precision=_HIGHEST)
+
+
+@eqx.filter_jit
+def matrix_to_euler(R: Float[ArrayLike, "*batch 3 3"], order: str, *, degrees: bool) -> Float[Array, "*batch 3"]:
+    r"""Rotation matrix to intrinsic Tait-Bryan Euler angles (inverse of `euler_to_matrix`).
+
+    Returns ``(a, b, c)`` with the middle angle ``b`` in [-90, 90] deg and ``a``, ``c`` in
+    [-180, 180] deg. At gimbal lock (``|b| = 90`` deg, detected as ``cos b <= 64 eps``)
+    only the sum or the difference of ``a`` and ``c`` is defined (which one depends on the
+    sign of ``b`` and the parity of ``order``); the deterministic split is ``c = 0``. Near (not at) gimbal lock ``a`` is ill-conditioned but ``c`` is computed
+    from the residual ``R_a^T R`` so that ``euler_to_matrix`` of the result reproduces
+    ``R`` to rounding error. Input is assumed to be a rotation (not re-orthonormalised).
+    """
+    axes = _parse_order(order, "matrix_to_euler")
+    degrees = _check_degrees(degrees, "matrix_to_euler")
+    R = _as_float(R, "R", (3, 3), "matrix_to_euler")
+    ang = _m2e(R, axes)
+    return jnp.rad2deg(ang) if degrees else ang
+
+
+@eqx.filter_jit
+def euler_to_quat_wxyz(
+    angles: Float[ArrayLike, "*batch 3"], order: str, *, degrees: bool
+) -> Float[Array, "*batch 4"]:
+    """Intrinsic Euler angles (see `euler_to_matrix`) to a unit quaternion ``[w, x, y, z]``.
+
+    Computed as the product ``q_a q_b q_c`` of the three axis quaternions, sign as it comes
+    (not canonicalised).
+    """
+    axes = _parse_order(order, "euler_to_quat_wxyz")
+    degrees = _check_degrees(degrees, "euler_to_quat_wxyz")
+    ang = _euler_to_rad(_as_float(angles, "angles", (3,), "euler_to_quat_wxyz"), degrees)
+    qa, qb, qc = (_axis_quat(ax, ang[..., n]) for n, ax in enumerate(axes))
+    return _qmul(_qmul(qa, qb), qc)
+
+
+@eqx.filter_jit
+def quat_wxyz_to_euler(q: Float[ArrayLike, "*batch 4"], order: str, *, degrees: bool) -> Float[Array, "*batch 3"]:
+    """Quaternion ``[w, x, y, z]`` (normalised here) to intrinsic Euler angles (see `matrix_to_euler`)."""
+    axes = _parse_order(order, "quat_wxyz_to_euler")
+    degrees = _check_degrees(degrees, "quat_wxyz_to_euler")
+    ang = _m2e(_q2m(_as_float(q, "q", (4,), "quat_wxyz_to_euler")), axes)
+    return jnp.rad2deg(ang) if degrees else ang
+
+
+@eqx.filter_jit
+def matrix_to_quat_wxyz(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 4"]:
+    """Rotation matrix to unit quaternion ``[w, x, y, z]`` with ``w >= 0``.
+
+    Shepperd's method: the branch is chosen per matrix from the largest of
+    ``1 + tr R`` and ``1 + 2 R_ii - tr R`` so no branch divides by a small number; the
+    result is differentiable (piecewise smooth, gradient through the selected branch).
+    """
+    return _m2q(_as_float(R, "R", (3, 3), "matrix_to_quat_wxyz"))
+
+
+@eqx.filter_jit
+def quat_wxyz_to_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3 3"]:
+    """Quaternion ``[w, x, y, z]`` to rotation matrix; ``q`` is normalised first (any non-zero scale)."""
+    return _q2m(_as_float(q, "q", (4,), "quat_wxyz_to_matrix"))
+
+
+@eqx.filter_jit
+def quat_wxyz_normalize(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+    """``q / |q|``."""
+    q = _as_float(q, "q", (4,), "quat_wxyz_normalize")
+    return q / jnp.sqrt(jnp.sum(q * q, axis=-1, keepdims=True))
+
+
+@eqx.filter_jit
+def quat_wxyz_multiply(q1: Float[ArrayLike, "*batch 4"], q2: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+    """Hamilton product ``q1 q2`` (wxyz): the rotation ``q2`` followed by ``q1``,
+    ``matrix(q1 q2) = matrix(q1) @ matrix(q2)``. Batch dims must be equal (no implicit
+    rank promotion)."""
+    q1 = _as_float(q1, "q1", (4,), "quat_wxyz_multiply")
+    q2 = _as_float(q2, "q2", (4,), "quat_wxyz_multiply")
+    if q1.shape != q2.shape:
+        raise ValueError(
+            f"quat_wxyz_multiply: `q1` and `q2` must have the same shape, got {q1.shape} and {q2.shape}; "
+            "broadcast them explicitly"
+        )
+    return _qmul(q1, q2)
+
+
+@eqx.filter_jit
+def quat_wxyz_conjugate(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+    """``[w, -x, -y, -z]``: the inverse rotation for a unit quaternion."""
+    q = _as_float(q, "q", (4,), "quat_wxyz_conjugate")
+    return jnp.concatenate([q[..., :1], -q[..., 1:]], axis=-1)
+
+
+@eqx.filter_jit
+def expmap_to_quat_wxyz(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 4"]:
+    r"""Exponential map (Grassia 1998): ``v = theta u`` (rad) to ``[cos(theta/2), sin(theta/2) u]``.
+
+    Taylor series for ``theta^2 < 1e-4``, so the value and every derivative are finite
+    at ``v = 0``. Not canonicalised: ``|v| > pi`` gives ``w < 0``.
+    """
+    return _exp(_as_float(v, "v", (3,), "expmap_to_quat_wxyz"))
+
+
+@eqx.filter_jit
+def quat_wxyz_to_expmap(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3"]:
+    r"""Log map: quaternion ``[w, x, y, z]`` (any non-zero scale) to ``v = theta u``, ``theta in [0, pi]``.
+
+    ``log(q) = 2 atan2(|q_v|, q_w) q_v / |q_v|`` with the sign of ``q`` chosen so that
+    ``q_w >= 0``. atan2 keeps it accurate near ``theta = pi``; a Taylor branch keeps it
+    finite (value and gradient) at the identity. At exactly ``theta = pi`` (``q_w = 0``)
+    the map has a genuine branch (``v`` and ``-v`` are the same rotation).
+    """
+    return _log(_as_float(q, "q", (4,), "quat_wxyz_to_expmap"))
+
+
+@eqx.filter_jit
+def expmap_to_matrix(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
+    """Exponential map ``v`` (rad) to rotation matrix (Rodrigues), via the quaternion."""
+    return _q2m(_exp(_as_float(v, "v", (3,), "expmap_to_matrix")))
+
+
+@eqx.filter_jit
+def matrix_to_expmap(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 3"]:
+    """Rotation matrix to exponential map ``v`` with ``|v| in [0, pi]``, via Shepperd's quaternion."""
+    return _log(_m2q(_as_float(R, "R", (3, 3), "matrix_to_expmap")))
+
+
+@eqx.filter_jit
+def euler_to_expmap(angles: Float[ArrayLike, "*batch 3"], order: str, *, degrees: bool) -> Float[Array, "*batch 3"]:
+    """Intrinsic Euler angles (see `euler_to_matrix`) to exponential map (rad, ``|v| <= pi``)."""
+    axes = _parse_order(order, "euler_to_expmap")
+    degrees = _check_degrees(degrees, "euler_to_expmap")
+    ang = _euler_to_rad(_as_float(angles, "angles", (3,), "euler_to_expmap"), degrees)
+    qa, qb, qc = (_axis_quat(ax, ang[..., n]) for n, ax in enumerate(axes))
+    return _log(_qmul(_qmul(qa, qb), qc))
+
+
+@eqx.filter_jit
+def expmap_to_euler(v: Float[ArrayLike, "*batch 3"], order: str, *, degrees: bool) -> Float[Array, "*batch 3"]:
+    """Exponential map (rad) to intrinsic Euler angles (see `matrix_to_euler`)."""
+    axes = _parse_order(order, "expmap_to_euler")
+    degrees = _check_degrees(degrees, "expmap_to_euler")
+    ang = _m2e(_q2m(_exp(_as_float(v, "v", (3,), "expmap_to_euler"))), axes)
+    return jnp.rad2deg(ang) if degrees else ang
+
+
+@eqx.filter_jit
+def make_expmap_continuous(v: Float[ArrayLike, "time *batch 3"]) -> Float[Array, "time *batch 3"]:
+    r"""Remove ``2 pi`` jumps from an exp-map sequence (time on axis 0).
+
+    ``v`` and ``v + 2 pi k u`` (``u = v/|v|``, integer ``k``) are the same rotation; this
+    includes the quaternion sign flip (``k = -1`` gives ``(theta - 2 pi) u``). Frame 0 is
+    kept; each later frame takes the representative nearest (Euclidean) to the previous
+    *output* frame: with ``t = u . v_prev``, ``k = round((t - theta) / 2 pi)``. The result
+    may have ``|v| > pi`` so that a joint turning steadily stays smooth. For ``v = 0`` the
+    axis is taken from the previous frame. Implemented with `jax.lax.scan`.
+    """
+    v = _as_float(v, "v", (3,), "make_expmap_continuous")
+    if v.ndim < 2:
+        raise ValueError(
+            f"make_expmap_continuous: `v` must have shape (time, ..., 3), got shape {tuple(v.shape)}"
+        )
+    two_pi = 2 * math.pi
+
+    def step(prev, cur):
+        _, theta, pos = _safe_norm(cur)
+        _, pn, ppos = _safe_norm(prev)
+        # axis: the frame's own, else (identity rotation) the previous frame's, else x.
+        ex = jnp.zeros_like(cur).at[..., 0].set(1.0)
+        u_prev = jnp.where(ppos[..., None], prev / jnp.where(ppos, pn, 1.0)[..., None], ex)
+        u = jnp.where(pos[..., None], cur / jnp.where(pos, theta, 1.0)[..., None], u_prev)
+        t = jnp.sum(u * prev, axis=-1)
+        k = jax.lax.stop_gradient(jnp.round((t - theta) / two_pi))
+        out = cur + (two_pi * k)[..., None] * u
+        return out, out
+
+    _, rest = jax.lax.scan(step, v[0], v[1:])
+    return jnp.concatenate([v[:1], rest], axis=0)
+
+
+@eqx.filter_jit
+def make_quat_continuous(q: Float[ArrayLike, "time *batch 4"]) -> Float[Array, "time *batch 4"]:
+    """Flip quaternion signs along time (axis 0) so consecutive frames have ``q_t . q_{t-1} >= 0``.
+
+    Frame 0 is kept. ``q`` and ``-q`` are the same rotation, so the rotations are unchanged.
+    """
+    q = _as_float(q, "q", (4,), "make_quat_continuous")
+    if q.ndim < 2:
+        raise ValueError(f"make_quat_continuous: `q` must have shape (time, ..., 4), got shape {tuple(q.shape)}")
+
+    def step(prev, cur):
+        out = jnp.where((jnp.sum(prev * cur, axis=-1) < 0)[..., None], -cur, cur)
+        return out, out
+
+    _, rest = jax.lax.scan(step, q[0], q[1:])
+    return jnp.concatenate([q[:1], rest], axis=0)
