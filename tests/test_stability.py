@@ -1,0 +1,193 @@
+"""stable_lstsq: the spectral-radius guarantee, its float64 certificate, the unchanged
+path, jit without retracing and bad input. References are numpy/scipy (eigenvalues,
+least squares), never locojax output."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import locojax
+from locojax import _stability
+
+
+def _problem(rng, n, N, noise):
+    """Short noisy least squares X A ~ Y around a lightly damped stable A_true."""
+    rad = rng.uniform(0.95, 0.999, n)
+    ang = rng.uniform(0.0, np.pi, n)
+    # real block-diagonal with the given moduli, in a random basis
+    A = np.zeros((n, n))
+    for i in range(0, n - 1, 2):
+        c, s = np.cos(ang[i]), np.sin(ang[i])
+        A[i : i + 2, i : i + 2] = rad[i] * np.array([[c, -s], [s, c]])
+    if n % 2:
+        A[-1, -1] = rad[-1]
+    T = rng.standard_normal((n, n)) + 2 * np.eye(n)
+    A = T @ A @ np.linalg.inv(T)
+    X = rng.standard_normal((N, n)) * rng.uniform(0.3, 3.0, n)
+    Y = X @ A + noise * rng.standard_normal((N, n))
+    return X, Y
+
+
+def _unstable_batch(seed, n, count, r=1.0):
+    rng = np.random.default_rng(seed)
+    Xs, Ys = [], []
+    while len(Xs) < count:
+        X, Y = _problem(rng, n, N=n + 8, noise=0.3)
+        A_ls = np.linalg.lstsq(X, Y, rcond=None)[0]
+        if np.max(np.abs(np.linalg.eigvals(A_ls))) > r:
+            Xs.append(X)
+            Ys.append(Y)
+    return np.stack(Xs), np.stack(Ys)
+
+
+def _check_certificate(A, P, r):
+    """Float64 check, independent of locojax: P > 0 and r^2 P - A P A^T > 0."""
+    A, P = np.asarray(A, np.float64), np.asarray(P, np.float64)
+    assert np.allclose(P, P.T, rtol=0, atol=1e-12 * np.abs(P).max())
+    assert np.linalg.eigvalsh(P).min() > 0
+    M = r**2 * P - A @ P @ A.T
+    assert np.linalg.eigvalsh(0.5 * (M + M.T)).min() > 0
+
+
+@pytest.mark.parametrize("n,count", [(4, 60), (7, 50), (12, 40), (20, 30), (30, 20)])
+def test_guarantee_on_unstable_problems(n, count):
+    X, Y = _unstable_batch(n, n, count)
+    r = 1.0
+    # a loop of jitted calls (one trace per n): cheaper on CPU than vmap, whose
+    # while_loops run every problem for the slowest one's iteration count
+    for k in range(count):
+        res = locojax.stable_lstsq(X[k], Y[k], r)
+        A = np.asarray(res.A)
+        assert np.max(np.abs(np.linalg.eigvals(A))) <= r
+        _check_certificate(A, res.P, r)
+        assert bool(res.certified) and not bool(res.was_stable)
+        # no worse than the obvious feasible point: the LS solution scaled onto the bound
+        A_ls = np.linalg.lstsq(X[k], Y[k], rcond=None)[0]
+        A_sc = A_ls * (r / np.max(np.abs(np.linalg.eigvals(A_ls))))
+        res_sc = np.linalg.norm(X[k] @ A_sc - Y[k])
+        res_k = np.linalg.norm(X[k] @ A - Y[k])
+        assert res_k <= res_sc
+        assert res_k >= np.linalg.norm(X[k] @ A_ls - Y[k]) * (1 - 1e-12)
+        assert np.isclose(float(res.residual), res_k, rtol=1e-9)
+
+
+@pytest.mark.parametrize("r", [0.9, 0.999])
+def test_max_radius_below_one(r):
+    X, Y = _unstable_batch(1, 7, 3, r=r)
+    for x, y in zip(X, Y):
+        res = locojax.stable_lstsq(x, y, max_radius=r)
+        A = np.asarray(res.A)
+        assert np.max(np.abs(np.linalg.eigvals(A))) <= r
+        _check_certificate(A, res.P, r)
+        assert res.A.dtype == jnp.float64
+
+
+def test_unchanged_when_already_stable():
+    rng = np.random.default_rng(3)
+    n = 6
+    A_true = np.diag(np.linspace(0.2, 0.8, n))
+    X = rng.standard_normal((200, n))
+    Y = X @ A_true + 0.01 * rng.standard_normal((200, n))
+    A_ls = np.linalg.lstsq(X, Y, rcond=None)[0]
+    assert np.max(np.abs(np.linalg.eigvals(A_ls))) < 0.9
+    res = locojax.stable_lstsq(X, Y, max_radius=0.999)
+    assert bool(res.was_stable)
+    assert int(res.iterations) == 0
+    np.testing.assert_allclose(np.asarray(res.A), A_ls, rtol=1e-10, atol=1e-12)
+    _check_certificate(res.A, res.P, 0.999)
+    assert abs(float(res.relative_increase)) < 1e-12
+
+
+def test_jit_no_retracing():
+    X, Y = _unstable_batch(5, 4, 3)
+    before = eqx.debug.get_num_traces(_stability._stable_lstsq_jit)
+    for x, y in zip(X, Y):
+        locojax.stable_lstsq(x, y, 1.0)
+        locojax.stable_lstsq(x, y, 0.99)  # max_radius is traced, not static
+    after = eqx.debug.get_num_traces(_stability._stable_lstsq_jit)
+    assert after - before <= 1
+    # and inside a user's jit
+    f = eqx.filter_jit(lambda x, y: locojax.stable_lstsq(x, y, 0.95).A)
+    A = np.asarray(f(X[0], Y[0]))
+    assert np.max(np.abs(np.linalg.eigvals(A))) <= 0.95
+
+
+def test_vmap():
+    X, Y = _unstable_batch(9, 4, 4)
+    res = jax.vmap(lambda x, y: locojax.stable_lstsq(x, y, 0.99))(X, Y)
+    for k in range(4):
+        assert np.max(np.abs(np.linalg.eigvals(np.asarray(res.A[k])))) <= 0.99
+        _check_certificate(res.A[k], res.P[k], 0.99)
+
+
+def test_bad_input():
+    X = np.random.default_rng(0).standard_normal((20, 4))
+    with pytest.raises(ValueError, match="Y"):
+        locojax.stable_lstsq(X, X[:, :3])
+    with pytest.raises(ValueError, match="Y"):
+        locojax.stable_lstsq(X, X[:10])
+    with pytest.raises(ValueError, match="X"):
+        locojax.stable_lstsq(X[0], X[0])
+    for r in (0.0, -0.5, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="max_radius"):
+            locojax.stable_lstsq(X, X, max_radius=r)
+    Xn = X.copy()
+    Xn[3, 1] = np.nan
+    with pytest.raises(ValueError, match="X"):
+        locojax.stable_lstsq(Xn, X)
+    with pytest.raises(ValueError, match="Y"):
+        locojax.stable_lstsq(X, np.where(Xn == Xn, X, np.inf))
+    # under jit the value checks are eqx.error_if
+    f = jax.jit(lambda x, y: locojax.stable_lstsq(x, y).A)
+    with pytest.raises(Exception, match="NaN"):
+        f(Xn, X).block_until_ready()
+
+
+def _simulate(A, B, C, u):
+    x = np.zeros(A.shape[0])
+    ys = []
+    for t in range(u.shape[0]):
+        ys.append(C @ x)
+        x = A @ x + B @ u[t]
+    return np.array(ys)
+
+
+def _oscillators(rng, radii):
+    n = 2 * len(radii)
+    A = np.zeros((n, n))
+    for i, rad in enumerate(radii):
+        th = rng.uniform(0.2, 2.5)
+        A[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = rad * np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    return A, rng.standard_normal((n, 2)), rng.standard_normal((2, n))
+
+
+def test_po_moesp_stable():
+    po_moesp = getattr(locojax, "po_moesp", None)
+    if po_moesp is None:
+        pytest.skip("po_moesp not available yet")
+    r = 0.999
+    rng = np.random.default_rng(11)
+    for _ in range(40):  # short noisy data of a lightly damped system: LS A often unstable
+        A, B, C = _oscillators(rng, rng.uniform(0.97, 0.999, 3))
+        u = rng.standard_normal((120, 2))
+        y0 = _simulate(A, B, C, u)
+        y = y0 + 0.3 * y0.std(0) * rng.standard_normal(y0.shape)
+        free = po_moesp(u, y, order=6, horizon=12)
+        if float(np.max(np.abs(np.linalg.eigvals(np.asarray(free.model.A))))) > r:
+            break
+    else:
+        pytest.fail("no unstable unconstrained estimate found")
+    fixed = po_moesp(u, y, order=6, horizon=12, stable=True, max_radius=r)
+    assert np.max(np.abs(np.linalg.eigvals(np.asarray(fixed.model.A)))) <= r
+
+    # already stable: stable=True changes nothing
+    A, B, C = _oscillators(rng, [0.5, 0.6, 0.7])
+    u = rng.standard_normal((400, 2))
+    y = _simulate(A, B, C, u) + 0.01 * rng.standard_normal((400, 2))
+    a = po_moesp(u, y, order=6, horizon=12)
+    b = po_moesp(u, y, order=6, horizon=12, stable=True, max_radius=r)
+    assert np.max(np.abs(np.linalg.eigvals(np.asarray(a.model.A)))) < r
+    for name in ("A", "B", "C", "D"):
+        np.testing.assert_array_equal(np.asarray(getattr(a.model, name)), np.asarray(getattr(b.model, name)))
