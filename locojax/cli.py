@@ -1,0 +1,456 @@
+"""The ``locojax`` command line: identify, synthesize, evaluate, demo.
+
+One error boundary (`_Group.main`) turns every error a user can cause (``ValueError``,
+``OSError``, click usage errors, any exception defined in locojax) into one line on
+stderr, ``locojax: error: ...``, and exit status 1 (2 for usage errors). Anything else is
+a bug: one line saying so, exit status 3. ``LOCOJAX_DEBUG=1`` re-raises everything with
+its traceback. Outputs are written atomically (`locojax._atomic`), so a failed command
+leaves no partial file. Progress bars (tqdm) go to stderr and only on a terminal.
+"""
+
+import errno
+import json
+import math
+import os
+import pathlib
+import sys
+import time
+
+import click
+
+from ._atomic import atomic_path, atomic_write
+
+DEFAULT_PATH_SPEC = "line 3; arc 1.5 90; line 2"
+#: The preset ``identify`` uses when ``--preset`` is not given (the lead sets it from
+#: held-out error).
+DEFAULT_PRESET = "heading"
+PRESETS = ("paper", "heading")
+
+
+class NotAvailableError(RuntimeError):
+    """A command needs part of locojax that this build does not have yet."""
+
+
+# --------------------------------------------------------------------------- error boundary
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split()) or "(no message)"
+
+
+def _describe(err: BaseException) -> str:
+    if isinstance(err, OSError) and err.filename is not None:
+        what = err.strerror or str(err)
+        return _one_line(f"{what}: {err.filename}")
+    text = str(err)
+    try:
+        import equinox as eqx
+
+        if isinstance(err, eqx.EquinoxRuntimeError):
+            # Its message carries a long explanation after the first line.
+            text = next((ln for ln in text.splitlines() if ln.strip()), text)
+    except (ImportError, AttributeError):
+        pass
+    return _one_line(text) if text.strip() else type(err).__name__
+
+
+def _is_user_error(err: BaseException) -> bool:
+    if isinstance(err, (ValueError, OSError)):
+        return True
+    module = type(err).__module__ or ""
+    if module == "locojax" or module.startswith("locojax."):
+        return True
+    try:
+        import equinox as eqx
+
+        return isinstance(err, eqx.EquinoxRuntimeError)
+    except (ImportError, AttributeError):
+        return False
+
+
+def _debug() -> bool:
+    return os.environ.get("LOCOJAX_DEBUG", "") not in ("", "0", "false", "no")
+
+
+def _fail(message: str, code: int) -> int:
+    click.echo(f"locojax: error: {message}", err=True)
+    return code
+
+
+class _Group(click.Group):
+    """A click group whose ``main`` is the single error boundary of the command line."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        try:
+            rv = super().main(
+                args, prog_name or "locojax", complete_var, standalone_mode=False, **extra
+            )
+            code = rv if isinstance(rv, int) else 0
+        except click.exceptions.NoArgsIsHelpError as err:
+            click.echo(err.ctx.get_help() if err.ctx else str(err), err=True)
+            code = err.exit_code
+        except click.ClickException as err:
+            message = _one_line(err.format_message())
+            ctx = getattr(err, "ctx", None)
+            if isinstance(err, click.UsageError) and ctx is not None:
+                message += f" (see '{ctx.command_path} --help')"
+            code = _fail(message, err.exit_code)
+        except click.Abort:
+            code = _fail("aborted", 1)
+        except KeyboardInterrupt:
+            if _debug():
+                raise
+            code = _fail("interrupted", 130)
+        except Exception as err:  # the boundary: everything becomes one line
+            if _debug():
+                raise
+            if _is_user_error(err):
+                code = _fail(_describe(err), 1)
+            else:
+                code = _fail(
+                    f"internal error, please report it: {type(err).__name__}: {_describe(err)} "
+                    "(rerun with LOCOJAX_DEBUG=1 for the traceback)",
+                    3,
+                )
+        if standalone_mode:
+            sys.exit(code)
+        return code
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _api(name: str):
+    """A function or class of `locojax.locomotion` the lead provides, or a clean error."""
+    try:
+        from . import locomotion
+    except ImportError as err:  # pragma: no cover - the package itself is broken
+        raise NotAvailableError(f"locojax.locomotion cannot be imported: {err}") from None
+    obj = getattr(locomotion, name, None)
+    if obj is None:
+        raise NotAvailableError(
+            f"{name} is not available yet in this version of locojax "
+            "(the locomotion model is not part of this build)"
+        )
+    return obj
+
+
+class _Progress:
+    """``progress(message, fraction)`` callback drawing one tqdm bar on stderr."""
+
+    def __init__(self, description: str):
+        from tqdm.auto import tqdm
+
+        # disable=None: draw only when stderr is a terminal (not in pipes, logs, tests).
+        self.bar = tqdm(total=1000, desc=description, file=sys.stderr, disable=None, leave=False,
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}")
+        self.description = description
+
+    def __call__(self, message: str = "", fraction: float | None = None) -> None:
+        if message:
+            self.bar.set_description_str(f"{self.description}: {message}", refresh=False)
+        if fraction is not None and math.isfinite(fraction):
+            self.bar.n = int(round(1000 * min(max(fraction, 0.0), 1.0)))
+        self.bar.refresh()
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _existing_file(path: str, what: str) -> pathlib.Path:
+    p = pathlib.Path(path)
+    if not p.exists():
+        raise FileNotFoundError(errno.ENOENT, f"{what} not found", str(p))
+    if not p.is_file():
+        raise IsADirectoryError(errno.EISDIR, f"{what} is not a file", str(p))
+    return p
+
+
+def _check_output(path: str, what: str) -> pathlib.Path:
+    """Fail before any long work if ``path`` cannot be written."""
+    p = pathlib.Path(path)
+    parent = p.parent if str(p.parent) else pathlib.Path(".")
+    if not parent.is_dir():
+        raise FileNotFoundError(errno.ENOENT, f"cannot write the {what}: its directory does not exist", str(parent))
+    if p.is_dir():
+        raise IsADirectoryError(errno.EISDIR, f"the {what} path is a directory", str(p))
+    return p
+
+
+def _find_asf(amc: pathlib.Path) -> pathlib.Path:
+    found = sorted(amc.parent.glob("*.asf"))
+    if len(found) == 1:
+        return found[0]
+    raise ValueError(
+        f"{amc}: AMC trials need their skeleton; pass --asf SKELETON.asf"
+        + (f" (found {len(found)} .asf files beside it)" if found else "")
+    )
+
+
+def load_trials(files, asf: str | None = None, *, fps: float = 120.0, show_progress: bool = True) -> list:
+    """Read walking trials from BVH files, or AMC files with their ASF skeleton.
+
+    ``asf`` applies to every ``.amc`` file; without it, the single ``.asf`` file beside
+    an AMC file is used. AMC files carry no frame rate: ``fps`` (CMU: 120 Hz) is used.
+    Raises ``FileNotFoundError`` for a missing file and ``ValueError`` (``MocapFormatError``)
+    for an unknown suffix or a malformed file.
+    """
+    from .io import read_amc, read_bvh
+
+    if not files:
+        raise ValueError("no trial files given; pass one or more .bvh or .amc files")
+    paths = [_existing_file(f, "trial file") for f in files]
+    asf_path = _existing_file(asf, "ASF skeleton file") if asf else None
+    for p in paths:
+        if p.suffix.lower() not in (".bvh", ".amc"):
+            raise ValueError(f"{p}: unknown trial format {p.suffix!r}; give .bvh or .amc files")
+    from tqdm.auto import tqdm
+
+    motions = []
+    for p in tqdm(paths, desc="reading trials", file=sys.stderr, disable=None if show_progress else True, leave=False):
+        if p.suffix.lower() == ".bvh":
+            motions.append(read_bvh(p))
+        else:
+            motions.append(read_amc(p, asf_path or _find_asf(p), frame_rate=fps))
+    return motions
+
+
+def _load_model(path: str | None):
+    if path is None:
+        return _api("load_pretrained")()
+    p = _existing_file(path, "model file")
+    return _api("LocomotionModel").load(p)
+
+
+def _jsonable(value):
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if hasattr(value, "tolist"):  # numpy / jax arrays and scalars
+        return _jsonable(np.asarray(value).tolist())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _print_metrics(result: dict) -> None:
+    for key, value in result.items():
+        if isinstance(value, dict):
+            inner = ", ".join(f"{k} {_fmt(v)}" for k, v in value.items())
+            click.echo(f"  {key}: {inner}")
+        else:
+            click.echo(f"  {key}: {_fmt(value)}")
+
+
+def _fmt(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    return str(value)
+
+
+def _model_height_speed(model, speed: float | None) -> tuple[float, float]:
+    from .locomotion._paths import DEFAULT_HEIGHT, DEFAULT_SPEED
+
+    # The model knows its character: mean pelvis height and training walking speed.
+    height = float(getattr(model, "pelvis_height", DEFAULT_HEIGHT))
+    if speed is None:
+        speed = float(getattr(model, "walking_speed", DEFAULT_SPEED))
+    return height, speed
+
+
+def _synthesize_to_files(model, spec: str, speed, fps: float, out: str, gif: str | None) -> dict:
+    from .io import write_bvh
+    from .locomotion import parse_path_spec, path_from_segments
+
+    segments = parse_path_spec(spec)
+    height, speed = _model_height_speed(model, speed)
+    path = path_from_segments(segments, speed=speed, fps=fps, height=height)
+    motion = _api("synthesize")(model, path, fps=fps)
+    with atomic_path(out) as tmp_bvh:
+        write_bvh(tmp_bvh, motion)
+        if gif is not None:
+            from .plotting import animate_motion
+
+            with atomic_path(gif) as tmp_gif:
+                animate_motion(motion, path=path, out=tmp_gif)
+    return {"frames": int(path.shape[0]), "seconds": path.shape[0] / fps, "speed": speed}
+
+
+# --------------------------------------------------------------------------- commands
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="locojax", prog_name="locojax")
+def cli():
+    """Identify, synthesise and evaluate human walking models from motion capture.
+
+    A locomotion model (the paper's PS + S1..S5 linear systems) is identified from
+    walking trials (BVH, or CMU AMC with an ASF skeleton), then driven by any pelvis path
+    to synthesise a full-body walk written as BVH. Units: metres, seconds; y is up.
+
+    Errors print one line, 'locojax: error: ...', and exit non-zero; set
+    LOCOJAX_DEBUG=1 for tracebacks.
+    """
+
+
+@cli.command()
+@click.argument("files", nargs=-1, required=True, metavar="FILE...")
+@click.option("--asf", metavar="SKELETON.asf", help="ASF skeleton for AMC trials (default: the single .asf beside each AMC file).")
+@click.option("--preset", type=click.Choice(PRESETS), default=DEFAULT_PRESET, show_default=True,
+              help="'paper': the paper's literal setup (absolute pelvis rotations in); "
+                   "'heading': pelvis rotations relative to the path heading.")
+@click.option("--refine/--no-refine", default=None,
+              help="Refine the subspace estimate by minimising simulation error (default: the preset's choice).")
+@click.option("--fps", type=float, default=120.0, show_default=True, help="Frame rate of AMC trials (AMC files carry none).")
+@click.option("--out", "out", required=True, metavar="MODEL", help="Where to save the identified model.")
+def identify(files, asf, preset, refine, fps, out):
+    """Identify a locomotion model from walking trials FILE... (BVH or AMC).
+
+    Every trial must have the same skeleton layout (joint names and hierarchy); bone
+    lengths may differ. Identification uses all trials at once (multi-experiment
+    PO-MOESP) and enforces stability of the chain models.
+
+    Example: locojax identify 07_01.amc 07_02.amc --asf 07.asf --out walk.model
+    """
+    _check_output(out, "model file")
+    identify_locomotion = _api("identify_locomotion")
+    motions = load_trials(files, asf, fps=fps)
+    kwargs = {} if refine is None else {"refine": refine}
+    progress = _Progress("identify")
+    start = time.perf_counter()
+    try:
+        model = identify_locomotion(motions, preset=preset, progress=progress, **kwargs)
+    finally:
+        progress.close()
+    seconds = time.perf_counter() - start
+    with atomic_path(out) as tmp:
+        model.save(tmp)
+    frames = sum(int(m.n_frames) for m in motions)
+    click.echo(f"identified a '{preset}' model from {len(motions)} trials ({frames} frames) in {seconds:.1f} s; wrote {out}")
+
+
+@cli.command()
+@click.option("--model", "model_path", metavar="MODEL", help="Model file from 'locojax identify' (default: the pretrained model).")
+@click.option("--path", "spec", required=True, metavar="SPEC",
+              help="Pelvis path, segments separated by ';': 'line L' (metres), 'arc R DEG' "
+                   "(radius in metres, positive turns left), 'bezier x1 z1 x2 z2 x3 z3', "
+                   "'polyline [r=R] x1 z1 ...' (local left/forward metres). "
+                   f"Example: '{DEFAULT_PATH_SPEC}'.")
+@click.option("--speed", type=float, default=None, metavar="M_PER_S", help="Walking speed in m/s (default: the model's training speed).")
+@click.option("--fps", type=float, default=120.0, show_default=True, help="Frame rate of the output.")
+@click.option("--out", required=True, metavar="WALK.bvh", help="Output BVH file.")
+@click.option("--gif", default=None, metavar="WALK.gif", help="Also write an animated GIF (side and top views).")
+def synthesize(model_path, spec, speed, fps, out, gif):
+    """Synthesise a walk along a path and write it as BVH.
+
+    Example: locojax synthesize --path "line 3; arc 1.5 90; line 2" --out walk.bvh --gif walk.gif
+    """
+    from .locomotion import parse_path_spec
+
+    parse_path_spec(spec)  # fail on a bad path before loading anything
+    if speed is not None and not (math.isfinite(speed) and speed > 0):
+        raise click.BadParameter(f"must be a positive number of m/s, got {speed}", param_hint="--speed")
+    if not (math.isfinite(fps) and fps > 0):
+        raise click.BadParameter(f"must be a positive number of frames per second, got {fps}", param_hint="--fps")
+    _check_output(out, "BVH output")
+    if gif is not None:
+        _check_output(gif, "GIF output")
+    model = _load_model(model_path)
+    info = _synthesize_to_files(model, spec, speed, fps, out, gif)
+    extra = f" and {gif}" if gif else ""
+    click.echo(f"synthesised {info['seconds']:.2f} s ({info['frames']} frames at {fps:g} fps, {info['speed']:.2f} m/s) along '{spec}'; wrote {out}{extra}")
+
+
+@cli.command()
+@click.option("--model", "model_path", metavar="MODEL", help="Model file (default: the pretrained model).")
+@click.argument("files", nargs=-1, required=True, metavar="FILE...")
+@click.option("--asf", metavar="SKELETON.asf", help="ASF skeleton for AMC trials.")
+@click.option("--fps", type=float, default=120.0, show_default=True, help="Frame rate of AMC trials.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of a table.")
+def evaluate(model_path, files, asf, fps, as_json):
+    """Evaluate a model on recorded trials FILE... (BVH or AMC).
+
+    Each trial's real pelvis path drives the model (through PS, as in synthesis); the
+    initial states come from the first 0.5 s and errors are counted on the rest.
+    Reports mean_vaf (%, mean over chains and trials), chains (VAF per chain S1..S5),
+    stable (all chain models have spectral radius < 1), foot_skate (fraction of frames
+    in which a planted foot slides) and path_error (mean root distance from the path, m).
+    """
+    evaluate_model = _api("evaluate")
+    motions = load_trials(files, asf, fps=fps)
+    model = _load_model(model_path)
+    result = evaluate_model(model, motions)
+    if as_json:
+        click.echo(json.dumps(_jsonable(result)))
+    else:
+        click.echo(f"evaluated on {len(motions)} trials:")
+        _print_metrics(_jsonable(result))
+
+
+def _default_data_dir() -> pathlib.Path | None:
+    candidates = []
+    if os.environ.get("LOCOJAX_CMU_DATA"):
+        candidates.append(pathlib.Path(os.environ["LOCOJAX_CMU_DATA"]))
+    candidates.append(pathlib.Path.cwd().parent / "shared" / "data" / "cmu")
+    candidates.append(pathlib.Path(__file__).resolve().parents[2] / "shared" / "data" / "cmu")
+    return next((c for c in candidates if (c / "07").is_dir()), None)
+
+
+@cli.command()
+@click.option("--data", "data_dir", type=click.Path(file_okay=False), default=None, metavar="DIR",
+              help="CMU data directory holding 07/07.asf and 07/*.amc (default: $LOCOJAX_CMU_DATA or ../shared/data/cmu if present).")
+@click.option("--out-dir", type=click.Path(file_okay=False), default=".", show_default=True, help="Where to write demo.bvh and demo.gif.")
+@click.option("--path", "spec", default=DEFAULT_PATH_SPEC, show_default=True, metavar="SPEC", help="Path to walk (see 'locojax synthesize --help').")
+def demo(data_dir, out_dir, spec):
+    """Synthesise a demo walk (demo.bvh, demo.gif); with CMU data, identify and evaluate too.
+
+    Without data, the pretrained model walks SPEC. With data (--data DIR, or found at
+    $LOCOJAX_CMU_DATA or ../shared/data/cmu), a model is first identified from the
+    subject 07 walks except the last one, its held-out metrics on that trial are printed,
+    and that model walks SPEC.
+    """
+    from .locomotion import parse_path_spec
+
+    parse_path_spec(spec)
+    out = pathlib.Path(out_dir)
+    if not out.is_dir():
+        raise FileNotFoundError(errno.ENOENT, "output directory does not exist", str(out))
+    data = pathlib.Path(data_dir) if data_dir else _default_data_dir()
+    if data_dir and not (data / "07").is_dir():
+        raise FileNotFoundError(errno.ENOENT, "no subject 07 trials (07/*.amc) in the data directory", str(data))
+    if data is not None:
+        trials = sorted((data / "07").glob("*.amc"))
+        if len(trials) < 2:
+            raise ValueError(f"{data / '07'}: need at least 2 AMC trials to identify and hold one out, found {len(trials)}")
+        asf = data / "07" / "07.asf"
+        train, test = trials[:-1], trials[-1:]
+        click.echo(f"identifying a model from {len(train)} CMU subject 07 trials in {data / '07'} ...")
+        motions = load_trials([str(t) for t in train], str(asf))
+        progress = _Progress("identify")
+        try:
+            model = _api("identify_locomotion")(motions, preset=DEFAULT_PRESET, progress=progress)
+        finally:
+            progress.close()
+        result = _api("evaluate")(model, load_trials([str(t) for t in test], str(asf)))
+        click.echo(f"held-out metrics on {test[0].name}:")
+        _print_metrics(_jsonable(result))
+    else:
+        click.echo("no CMU data found (pass --data DIR to identify a model); using the pretrained model")
+        model = _load_model(None)
+    bvh, gif = out / "demo.bvh", out / "demo.gif"
+    info = _synthesize_to_files(model, spec, None, 120.0, str(bvh), str(gif))
+    click.echo(f"synthesised {info['seconds']:.2f} s of walking along '{spec}'; wrote {bvh} and {gif}")
+
+
+def main(argv=None) -> None:
+    """Console entry point (``[project.scripts] locojax``)."""
+    cli.main(args=argv, prog_name="locojax")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,34 @@
+"""Walking synthesis: paths, the locomotion model, and its evaluation.
+
+Conventions: metres and seconds, y up, ground plane (x, z); a path is a ``(time, 3)``
+array of pelvis positions at the frame rate; heading 0 walks along +z and positive
+angles turn left (see `locojax.locomotion._paths`).
+"""
+
+from ._metrics import DEFAULT_HEIGHT_THRESHOLD as DEFAULT_HEIGHT_THRESHOLD
+from ._metrics import DEFAULT_SPEED_THRESHOLD as DEFAULT_SPEED_THRESHOLD
+from ._metrics import FootContacts as FootContacts
+from ._metrics import distances_to_path as distances_to_path
+from ._metrics import foot_contacts as foot_contacts
+from ._metrics import foot_skate as foot_skate
+from ._metrics import path_error as path_error
+from ._paths import DEFAULT_CUTOFF_HZ as DEFAULT_CUTOFF_HZ
+from ._paths import Arc as Arc
+from ._paths import Bezier as Bezier
+from ._paths import Line as Line
+from ._paths import PathSpecError as PathSpecError
+from ._paths import Polyline as Polyline
+from ._paths import arc_path as arc_path
+from ._paths import bezier_path as bezier_path
+from ._paths import heading_from_path as heading_from_path
+from ._paths import line_path as line_path
+from ._paths import parse_path_spec as parse_path_spec
+from ._paths import path_from_segments as path_from_segments
+from ._paths import path_from_spec as path_from_spec
+from ._paths import path_length as path_length
+from ._paths import path_to_heading_frame as path_to_heading_frame
+from ._paths import polyline_path as polyline_path
+from ._paths import real_path_from_motion as real_path_from_motion
+from ._paths import split_path as split_path
+
+# -- model exports (the lead's) below --

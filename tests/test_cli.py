@@ -1,0 +1,149 @@
+"""The command line: help, one-line errors, exit codes, no partial outputs."""
+
+import types
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import locojax.locomotion as loco
+from locojax._atomic import atomic_path, atomic_write
+from locojax.cli import cli, main
+
+
+def _run(args, env=None):
+    return CliRunner().invoke(cli, args, env=env or {"LOCOJAX_DEBUG": ""})
+
+
+def _one_error_line(result):
+    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("locojax: error: ")
+    assert "Traceback" not in result.output
+    return lines[0]
+
+
+@pytest.mark.parametrize(
+    "cmd, options",
+    [
+        ([], ["identify", "synthesize", "evaluate", "demo"]),
+        (["identify"], ["--asf", "--preset", "--refine", "--out"]),
+        (["synthesize"], ["--model", "--path", "--speed", "--fps", "--out", "--gif"]),
+        (["evaluate"], ["--model", "--asf", "--json"]),
+        (["demo"], ["--data", "--out-dir"]),
+    ],
+)
+def test_help(cmd, options):
+    result = _run(cmd + ["--help"])
+    assert result.exit_code == 0
+    for opt in options:
+        assert opt in result.stdout
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["synthesize", "--path", "walk 3", "--out", "OUT/w.bvh"], "unknown keyword 'walk'"),
+        (["synthesize", "--path", "line -3", "--out", "OUT/w.bvh"], "line -3"),
+        (["synthesize", "--path", "line 3; arc 1.5", "--out", "OUT/w.bvh"], "arc 1.5"),
+        (["synthesize", "--path", "line 3", "--speed", "-1", "--out", "OUT/w.bvh"], "--speed"),
+        (["synthesize", "--out", "OUT/w.bvh"], "--path"),
+        (["synthesize", "--path", "line 3", "--model", "OUT/none.model", "--out", "OUT/w.bvh"], "none.model"),
+        (["identify", "OUT/missing.amc", "--out", "OUT/m.model"], "missing.amc"),
+        (["identify", "OUT/x.c3d", "--out", "OUT/m.model"], "x.c3d"),
+        (["evaluate", "OUT/missing.bvh"], "missing.bvh"),
+        (["nonsense"], "nonsense"),
+    ],
+)
+def test_bad_input_gives_one_line(tmp_path, monkeypatch, args, words):
+    # stand-ins for the model API, so the input checks are reached whatever the build has
+    for name in ("identify_locomotion", "evaluate", "load_pretrained", "synthesize"):
+        monkeypatch.setattr(loco, name, lambda *a, **k: None, raising=False)
+    (tmp_path / "x.c3d").write_text("")
+    args = [a.replace("OUT", str(tmp_path)) for a in args]
+    result = _run(args)
+    assert result.exit_code != 0
+    assert words in _one_error_line(result)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.c3d"]  # nothing written
+
+
+def _motion_along(path, fps):
+    from locojax.io import Motion, Skeleton
+
+    skel = Skeleton(
+        names=("Hips", "Spine"),
+        parents=(-1, 0),
+        offsets=np.array([[0.0, 0.0, 0.0], [0.0, 0.5, 0.0]]),
+        channels=(("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation"),
+                  ("Zrotation", "Yrotation", "Xrotation")),
+        end_sites={1: np.array([0.0, 0.3, 0.0])},
+        metres_per_unit=1.0,
+    )
+    n = path.shape[0]
+    tr = np.zeros((n, 2, 3))
+    tr[:, 0], tr[:, 1] = path, [0.0, 0.5, 0.0]
+    return Motion(skel, 1.0 / fps, np.broadcast_to(np.eye(3), (n, 2, 3, 3)).copy(), tr)
+
+
+@pytest.fixture
+def fake_model(monkeypatch):
+    model = types.SimpleNamespace(pelvis_height=0.9, walking_speed=1.5)
+    monkeypatch.setattr(loco, "load_pretrained", lambda: model, raising=False)
+    monkeypatch.setattr(loco, "synthesize", lambda m, path, fps: _motion_along(path, fps), raising=False)
+    return model
+
+
+def test_synthesize_writes_bvh_and_gif(tmp_path, fake_model):
+    out, gif = tmp_path / "w.bvh", tmp_path / "w.gif"
+    result = _run(["synthesize", "--path", "line 1; arc 0.5 90", "--fps", "60", "--out", str(out), "--gif", str(gif)])
+    assert result.exit_code == 0, result.output
+    import pybvh  # independent reader
+
+    text = out.read_text()
+    assert "Frame Time: 0.016666" in text
+    n_expected = int((1 + 0.5 * np.pi / 2) / (1.5 / 60)) + 1
+    assert f"Frames: {n_expected}" in text
+    assert gif.stat().st_size > 0 and pybvh is not None
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["w.bvh", "w.gif"]
+
+
+@pytest.mark.parametrize("exc, code, words", [(ValueError("bad model"), 1, "bad model"), (TypeError("oops"), 3, "internal error")])
+def test_failure_midway_leaves_no_output(tmp_path, fake_model, monkeypatch, exc, code, words):
+    def broken(model, path, fps):
+        raise exc
+
+    monkeypatch.setattr(loco, "synthesize", broken)
+    result = _run(["synthesize", "--path", "line 2", "--out", str(tmp_path / "w.bvh"), "--gif", str(tmp_path / "w.gif")])
+    assert result.exit_code == code
+    assert words in _one_error_line(result)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_debug_keeps_the_traceback(tmp_path, fake_model, monkeypatch):
+    monkeypatch.setattr(loco, "synthesize", lambda *a, **k: 1 / 0)
+    result = _run(["synthesize", "--path", "line 2", "--out", str(tmp_path / "w.bvh")], env={"LOCOJAX_DEBUG": "1"})
+    assert isinstance(result.exception, ZeroDivisionError)
+
+
+def test_main_exits_with_the_code(tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["synthesize", "--path", "line 0", "--out", str(tmp_path / "w.bvh")])
+    assert info.value.code == 1
+    assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_atomic_helpers(tmp_path):
+    target = tmp_path / "a.txt"
+    with atomic_write(target) as f:
+        f.write("one")
+    with pytest.raises(RuntimeError):
+        with atomic_write(target) as f:
+            f.write("two, half written")
+            raise RuntimeError("crash")
+    assert target.read_text() == "one"
+    with atomic_path(tmp_path / "b.bin") as tmp:
+        tmp.write_bytes(b"x")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.bin"]
+    with pytest.raises(FileNotFoundError):
+        with atomic_path(tmp_path / "no" / "c"):
+            pass
