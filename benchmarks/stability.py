@@ -1,9 +1,18 @@
 """Stable least squares on PO-MOESP shift equations: locojax.stable_lstsq beside the known methods.
 
-Problems: random lightly damped systems (n = 10, m = p = 2), N = 120 samples of noisy
-data, a small self-contained numpy PO-MOESP (method.md eq. 7-9) gives Gamma; the shift
-equation Gamma[:-p] A ~ Gamma[p:] (eq. 10); the first 20 whose least-squares A is
-unstable are kept. Methods (references written here from the papers):
+Problems, two families (n = 10, m = p = 2, N = 120 noisy samples, noise 0.3 x output std;
+a small self-contained numpy PO-MOESP (method.md eq. 7-9) gives Gamma; shift equation
+Gamma[:-p] A ~ Gamma[p:] (eq. 10); the first `count` whose least-squares A is unstable
+are kept):
+
+- easy: lightly damped modes (|lambda| in [0.9, 0.999]) in a random Gaussian basis,
+  horizon s = 2n. Eigenvalue clipping is already near optimal here.
+- hard: modes closer to the unit circle (|lambda| in [0.97, 0.9995]), a strongly
+  non-normal eigenvector basis (condition number 30), horizon s = n + 1 (a short,
+  20 x 10 shift equation). Clipping and constraint generation fail badly on some of
+  these, as in issue 3's own measurement.
+
+Methods (references written here from the papers):
 
 - eigenvalue clipping: A_ls = V diag(lam) V^-1, |lam| clipped to r.
 - LMI, Lacy & Bernstein (2003): min ||X S - Y P||_F s.t. [[P, S], [S^T, P]] >= 0, P >= I,
@@ -19,22 +28,28 @@ Bound r < 1 for the references by rescaling: rho(A) <= r iff A = r A2 with rho(A
 and ||X r A2 - Y|| = r ||X A2 - Y/r||.
 
 Run: /work/venv/bin/python benchmarks/stability.py [--count 20] [--bound 1.0 --bound 0.999]
+     [--family easy --family hard] [--no-lmi]
 """
 
 import numpy as np
 
-def random_system(rng, n, m, p):
+def random_system(rng, n, m, p, rmin=0.9, rmax=0.999, cond=None):
     # lightly damped modes near the unit circle: short noisy data then often gives an unstable LS A
     k = n // 2
-    rad = rng.uniform(0.9, 0.999, k)
+    rad = rng.uniform(rmin, rmax, k)
     ang = rng.uniform(0.05, np.pi - 0.05, k)
     blocks = [rad[i] * np.array([[np.cos(ang[i]), -np.sin(ang[i])], [np.sin(ang[i]), np.cos(ang[i])]]) for i in range(k)]
     A = np.zeros((n, n))
     for i, b in enumerate(blocks):
         A[2 * i:2 * i + 2, 2 * i:2 * i + 2] = b
     if n % 2:
-        A[-1, -1] = rng.uniform(0.9, 0.999)
-    T = rng.standard_normal((n, n))
+        A[-1, -1] = rng.uniform(rmin, rmax)
+    if cond is None:
+        T = rng.standard_normal((n, n))
+    else:  # non-normal A: eigenvector basis with singular values from 1 to cond
+        U = np.linalg.qr(rng.standard_normal((n, n)))[0]
+        V = np.linalg.qr(rng.standard_normal((n, n)))[0]
+        T = U @ np.diag(np.geomspace(1.0, cond, n)) @ V
     A = T @ A @ np.linalg.inv(T)
     B = rng.standard_normal((n, m)); C = rng.standard_normal((p, n)); D = rng.standard_normal((p, m))
     return A, B, C, D
@@ -60,15 +75,23 @@ def po_moesp_gamma(u, y, n, s):
     U, S, _ = np.linalg.svd(R_)
     return U[:, :n] * np.sqrt(S[:n])  # eq. 8-9
 
-def make_problems(count, n=10, m=2, p=2, N=120, s=None, noise=0.3, seed=0, nmin=None):
+FAMILIES = {
+    "easy": dict(rmin=0.9, rmax=0.999, cond=None, horizon="2n"),
+    "hard": dict(rmin=0.97, rmax=0.9995, cond=30.0, horizon="n+1"),
+}
+
+
+def make_problems(count, n=10, m=2, p=2, N=120, noise=0.3, seed=0, nmin=None, family="easy"):
     """Shift equations Gamma_down A ~ Gamma_up (eq. 10) whose LS A is unstable."""
+    fam = dict(FAMILIES[family])
+    horizon = fam.pop("horizon")
     rng = np.random.default_rng(seed)
     probs = []
     while len(probs) < count:
         nn = n if nmin is None else int(rng.integers(nmin, n + 1))
-        ss = s or max(nn + 1, min(2 * nn, (N - 1) // 2 - 1)) if s is None else s
+        ss = nn + 1 if horizon == "n+1" else max(nn + 1, min(2 * nn, (N - 1) // 2 - 1))
         ss = min(ss, (N + 1) // 2 - 1)
-        A, B, C, D = random_system(rng, nn, m, p)
+        A, B, C, D = random_system(rng, nn, m, p, **fam)
         u = rng.standard_normal((N, m))
         y0 = simulate(A, B, C, D, u)
         y = y0 + noise * y0.std(0) * rng.standard_normal(y0.shape)
@@ -193,6 +216,7 @@ def soc(X, Y, r=1.0, maxiter=2000, tol=1e-9):
 
 def main():
     import argparse
+    import os
     import platform
     import time
 
@@ -204,44 +228,52 @@ def main():
     ap.add_argument("--count", type=int, default=20)
     ap.add_argument("--bound", type=float, action="append")
     ap.add_argument("--no-lmi", action="store_true")
+    ap.add_argument("--family", choices=["easy", "hard"], action="append")
     a = ap.parse_args()
     bounds = a.bound or [1.0, 0.999]
-    t0 = time.perf_counter()
-    probs = make_problems(a.count)
-    print(f"{len(probs)} problems (n=10, m=p=2, N=120) generated in {time.perf_counter() - t0:.1f} s")
-    print(f"machine: {platform.processor() or platform.machine()}, {jax.devices()[0].device_kind}; "
-          f"python {platform.python_version()}, jax {jax.__version__}, numpy {np.__version__}")
+    ap_fams = a.family or ["easy", "hard"]
+    print(f"machine: {platform.processor() or platform.machine()}, {jax.devices()[0].device_kind}, "
+          f"{os.cpu_count()} cpus, load {os.getloadavg()[0]:.1f}; python {platform.python_version()}, "
+          f"jax {jax.__version__}, numpy {np.__version__}")
 
-    def run_locojax(X, Y, r):
-        return np.asarray(locojax.stable_lstsq(X, Y, r).A)
+    def loco(solver):
+        return lambda X, Y, r: np.asarray(locojax.stable_lstsq(X, Y, r, solver=solver).A)
 
-    t = time.perf_counter()
-    locojax.stable_lstsq(probs[0][0], probs[0][1], 1.0).A.block_until_ready()
-    print(f"locojax.stable_lstsq compile (first call): {time.perf_counter() - t:.2f} s")
-    methods = {"locojax.stable_lstsq": run_locojax, "eigenvalue clipping": eig_clip,
-               "constraint generation": constraint_generation, "SOC (Mamakoukas 2020)": soc}
+    methods = {"locojax spg (default)": loco("spg"), "locojax jaxopt": loco("jaxopt"),
+               "eigenvalue clipping": eig_clip, "constraint generation": constraint_generation,
+               "SOC (Mamakoukas 2020)": soc}
     if not a.no_lmi:
         methods["LMI (Lacy-Bernstein)"] = lmi
-    for r in bounds:
-        rows = []
-        for name, fn in methods.items():
-            incs, times, worst = [], [], 0.0
-            for X, Y in probs:
-                if name.startswith("locojax"):
-                    fn(X, Y, r)  # warm: timings exclude compilation
-                t = time.perf_counter()
-                A = fn(X, Y, r)
-                times.append(time.perf_counter() - t)
-                A_ls = np.linalg.lstsq(X, Y, rcond=None)[0]
-                r2, r2ls = np.sum((X @ A - Y) ** 2), np.sum((X @ A_ls - Y) ** 2)
-                incs.append((r2 - r2ls) / r2ls * 100)
-                worst = max(worst, rho(A))
-            rows.append((name, np.median(incs), np.max(incs), np.median(times), worst))
-        t_loco = rows[0][3]
-        print(f"\nbound r = {r}: relative increase of ||X A - Y||^2 over least squares, {len(probs)} problems")
-        print(f"{'method':24s} {'median %':>9s} {'max %':>9s} {'time/problem':>13s} {'vs locojax':>10s} {'max rho':>9s}")
-        for name, med, mx, tm, w in rows:
-            print(f"{name:24s} {med:9.3f} {mx:9.3f} {tm * 1e3:10.2f} ms {tm / t_loco:9.1f}x {w:9.6f}")
+    for family in ap_fams:
+        t0 = time.perf_counter()
+        probs = make_problems(a.count, family=family)
+        print(f"\n== family '{family}': {len(probs)} problems (n=10, m=p=2, N=120, X {probs[0][0].shape}) "
+              f"generated in {time.perf_counter() - t0:.1f} s")
+        for solver in ("spg", "jaxopt"):
+            t = time.perf_counter()
+            locojax.stable_lstsq(probs[0][0], probs[0][1], 1.0, solver=solver).A.block_until_ready()
+            print(f"locojax {solver} compile (first call at this shape): {time.perf_counter() - t:.2f} s")
+        for r in bounds:
+            rows = []
+            for name, fn in methods.items():
+                incs, times, worst = [], [], 0.0
+                for X, Y in probs:
+                    if name.startswith("locojax"):
+                        fn(X, Y, r)  # warm: timings exclude compilation
+                    t = time.perf_counter()
+                    A = fn(X, Y, r)
+                    times.append(time.perf_counter() - t)
+                    A_ls = np.linalg.lstsq(X, Y, rcond=None)[0]
+                    r2, r2ls = np.sum((X @ A - Y) ** 2), np.sum((X @ A_ls - Y) ** 2)
+                    incs.append((r2 - r2ls) / r2ls * 100)
+                    worst = max(worst, rho(A))
+                rows.append((name, np.median(incs), np.max(incs), np.median(times), worst))
+            t_loco = rows[0][3]
+            print(f"\n[{family}] bound r = {r}: relative increase of ||X A - Y||^2 over least squares, "
+                  f"{len(probs)} problems")
+            print(f"{'method':24s} {'median %':>9s} {'max %':>9s} {'time/problem':>13s} {'vs spg':>8s} {'max rho':>9s}")
+            for name, med, mx, tm, w in rows:
+                print(f"{name:24s} {med:9.3f} {mx:9.3f} {tm * 1e3:10.2f} ms {tm / t_loco:7.1f}x {w:9.6f}")
 
 
 if __name__ == "__main__":

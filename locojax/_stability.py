@@ -30,11 +30,33 @@ Algorithm.
 The margin 1e-6 keeps r^2 P - A P A^T safely positive definite in float64; it costs
 about 2e-6 relative residual, so rho(A) < r strictly even for r = 1.
 
-Why not jaxopt.ProjectedGradient (wrapped in ``_jaxopt.py``): on this nonconvex joint
-problem its FISTA iterates diverged on some problems (S drifting to singular) and,
-without acceleration, a failed line search accepted a bad step; both were ~100 times
-slower than the SPG loop here. The convex alternative (fixed P, optimise B only, then
-update P by a Stein equation) reaches a worse worst case (issue 3's notes: +2.6 %).
+Solvers (``solver=``). "spg" (default): the loop above, written here. "jaxopt":
+the same problem, objective, start and projection handed to jaxopt.ProjectedGradient
+(FISTA with backtracking; wrapped in ``_jaxopt.py``, the only module importing
+jaxopt). FISTA is not monotone on this nonconvex problem and S can drift towards
+singular, so its result is kept only if it is finite, certified in float64 and no
+worse than the start; otherwise the feasible start is returned. Measured by
+``benchmarks/stability.py`` (20 shift equations, n = 10, bound 1, 2-core CPU): on the
+"hard" family jaxopt reaches a slightly lower residual (+0.12 % median, +14 % max, vs
++0.13 % / +15 % for spg; SOC +0.10 % / +13 %) but is about 6 times slower, so spg is
+the default.
+
+Differentiability: not differentiable. The result is the output of a nonconvex
+iterative solve behind a data-dependent branch (unchanged least squares vs projected
+gradient) with eigen-decompositions of non-symmetric matrices; a derivative through
+the iterations would be that of the solver, not of the argmin, and jax.grad raises.
+Treat it as a projection step (po_moesp re-estimates B and D for the returned A).
+
+Related methods (compared in ``benchmarks/stability.py``): Lacy & Bernstein (2003),
+"Subspace identification with guaranteed stability using constrained optimization",
+IEEE TAC 48(7) -- the LMI relaxation min ||X S - Y P|| s.t. [[P, S], [S^T, P]] >= 0,
+convex but biased; Boots, Gordon & Siddiqi (2007), "A constraint generation approach
+to learning stable linear dynamical systems", NIPS -- cuts on the top singular pair
+until rho(A) <= 1, ends on the boundary without a certificate; Mamakoukas, Xherija &
+Murphey (2020), "Memory-efficient learning of stable linear dynamical systems for
+prediction and control", NeurIPS (SOC) -- A = S^{-1} O C S by fast projected gradient,
+the parametrisation used here; Birgin, Martinez & Raydan (2000), "Nonmonotone spectral
+projected gradient methods on convex sets", SIAM J. Optim. 10(4) -- the SPG iteration.
 """
 
 import equinox as eqx
@@ -195,7 +217,7 @@ def _spg(loss, x0, radius, scale, maxiter=300, memory=10, ftol=1e-6):
 
 @eqx.filter_jit
 @eqx.debug.assert_max_traces(max_traces=None)  # counts traces (tests check no retracing)
-def _stable_lstsq_jit(X, Y, max_radius):
+def _stable_lstsq_jit(X, Y, max_radius, solver="spg"):
     X = eqx.error_if(X, ~jnp.all(jnp.isfinite(X)), "stable_lstsq: X contains NaN or inf")
     Y = eqx.error_if(Y, ~jnp.all(jnp.isfinite(Y)), "stable_lstsq: Y contains NaN or inf")
     r = eqx.error_if(
@@ -248,8 +270,28 @@ def _stable_lstsq_jit(X, Y, max_radius):
         S, B = params
         return S, _clip_singular_values(B, radius)
 
+    x_start = (S0, _clip_singular_values(B0, r_in))
+
     def solve_unstable(_):
-        (S, B), it = _spg(loss, (S0, _clip_singular_values(B0, r_in)), r_in, res_ls2)
+        if solver == "spg":
+            (S, B), it = _spg(loss, x_start, r_in, res_ls2)
+        else:
+            from ._jaxopt import projected_gradient  # the only module importing jaxopt
+
+            (S, B), it = projected_gradient(
+                lambda x: loss(x) / res_ls2, project, x_start, r_in, maxiter=300, tol=1e-8
+            )
+            # FISTA on this nonconvex problem may diverge (S drifting to singular): keep
+            # the feasible start unless the result is finite, certified and better.
+            A_j = compose(S, B)
+            Sinv_j = jnp.linalg.inv(S)
+            ok = (
+                jnp.all(jnp.isfinite(A_j))
+                & jnp.all(jnp.isfinite(Sinv_j))
+                & _certify(A_j, _mm(Sinv_j, Sinv_j.T), r)
+                & (sqres(A_j) <= sqres(compose(*x_start)))
+            )
+            S, B = jax.tree.map(lambda a, b: jnp.where(ok, a, b), (S, B), x_start)
         A = compose(S, B)
         Sinv = jnp.linalg.inv(S)
         P = _mm(Sinv, Sinv.T)
@@ -273,18 +315,25 @@ def _stable_lstsq_jit(X, Y, max_radius):
 
 
 def stable_lstsq(
-    X: Float[Array, "rows states"], Y: Float[Array, "rows states"], max_radius: float = 0.999
+    X: Float[Array, "rows states"],
+    Y: Float[Array, "rows states"],
+    max_radius: float = 0.999,
+    solver: str = "spg",
 ) -> StableLstsqResult:
     r"""min_A ||X A - Y||_F subject to rho(A) <= max_radius, with a Lyapunov certificate.
 
     See the module docstring for the method. If the unconstrained least-squares A
     already has spectral radius below ``max_radius`` it is returned unchanged, with
-    the Stein-equation certificate.
+    the Stein-equation certificate. Jit-compiled (``max_radius`` is traced, ``solver``
+    static) and vmappable; not differentiable (see the module docstring).
 
     Arguments:
         X: (N, n), e.g. Gamma_down = Gamma[:-p] (method.md eq. 10).
         Y: (N, n), e.g. Gamma_up = Gamma[p:].
         max_radius: bound r on the spectral radius, in (0, 1].
+        solver: "spg" (default, spectral projected gradient written here) or "jaxopt"
+            (jaxopt.ProjectedGradient on the same problem, falling back to the
+            feasible start when it fails); both always return a certified A.
 
     Returns:
         :class:`StableLstsqResult`; ``P`` certifies ``r**2 P - A P A^T > 0``.
@@ -306,4 +355,6 @@ def stable_lstsq(
         raise ValueError("stable_lstsq: X contains NaN or inf; clean the data first")
     if not isinstance(Y, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(Y))):
         raise ValueError("stable_lstsq: Y contains NaN or inf; clean the data first")
-    return _stable_lstsq_jit(X, Y, jnp.asarray(max_radius, dtype=jnp.float64))
+    if solver not in ("spg", "jaxopt"):
+        raise ValueError(f"stable_lstsq: solver must be 'spg' or 'jaxopt', got {solver!r}")
+    return _stable_lstsq_jit(X, Y, jnp.asarray(max_radius, dtype=jnp.float64), solver)

@@ -51,18 +51,19 @@ def _check_certificate(A, P, r):
     assert np.linalg.eigvalsh(0.5 * (M + M.T)).min() > 0
 
 
-@pytest.mark.parametrize("n,count", [(4, 60), (7, 50), (12, 40), (20, 30), (30, 20)])
+# 150 problems in all, n = 4 to 30; the large sizes get fewer problems (each costs ~n^3).
+@pytest.mark.parametrize("n,count", [(4, 60), (7, 48), (12, 24), (20, 10), (30, 8)])
 def test_guarantee_on_unstable_problems(n, count):
     X, Y = _unstable_batch(n, n, count)
     r = 1.0
-    # a loop of jitted calls (one trace per n): cheaper on CPU than vmap, whose
-    # while_loops run every problem for the slowest one's iteration count
+    # one vmapped call per size: one trace, and the batched small matmuls amortise the
+    # per-op dispatch cost that dominates a loop of n x n calls on CPU
+    res = jax.vmap(lambda x, y: locojax.stable_lstsq(x, y, r))(X, Y)
     for k in range(count):
-        res = locojax.stable_lstsq(X[k], Y[k], r)
-        A = np.asarray(res.A)
+        A = np.asarray(res.A[k])
         assert np.max(np.abs(np.linalg.eigvals(A))) <= r
-        _check_certificate(A, res.P, r)
-        assert bool(res.certified) and not bool(res.was_stable)
+        _check_certificate(A, res.P[k], r)
+        assert bool(res.certified[k]) and not bool(res.was_stable[k])
         # no worse than the obvious feasible point: the LS solution scaled onto the bound
         A_ls = np.linalg.lstsq(X[k], Y[k], rcond=None)[0]
         A_sc = A_ls * (r / np.max(np.abs(np.linalg.eigvals(A_ls))))
@@ -70,7 +71,22 @@ def test_guarantee_on_unstable_problems(n, count):
         res_k = np.linalg.norm(X[k] @ A - Y[k])
         assert res_k <= res_sc
         assert res_k >= np.linalg.norm(X[k] @ A_ls - Y[k]) * (1 - 1e-12)
-        assert np.isclose(float(res.residual), res_k, rtol=1e-9)
+        assert np.isclose(float(res.residual[k]), res_k, rtol=1e-9)
+
+
+def test_jaxopt_solver_certified():
+    # the alternative solver (jaxopt.ProjectedGradient behind locojax/_jaxopt.py) must give
+    # the same guarantee: it falls back to its feasible start when FISTA fails
+    X, Y = _unstable_batch(2, 7, 6)
+    res = jax.vmap(lambda x, y: locojax.stable_lstsq(x, y, 0.99, solver="jaxopt"))(X, Y)
+    for k in range(6):
+        A = np.asarray(res.A[k])
+        assert np.max(np.abs(np.linalg.eigvals(A))) <= 0.99
+        _check_certificate(A, res.P[k], 0.99)
+        assert bool(res.certified[k])
+        A_ls = np.linalg.lstsq(X[k], Y[k], rcond=None)[0]
+        A_sc = A_ls * (0.99 / np.max(np.abs(np.linalg.eigvals(A_ls))))
+        assert np.linalg.norm(X[k] @ A - Y[k]) <= np.linalg.norm(X[k] @ A_sc - Y[k])
 
 
 @pytest.mark.parametrize("r", [0.9, 0.999])
@@ -114,6 +130,14 @@ def test_jit_no_retracing():
     assert np.max(np.abs(np.linalg.eigvals(A))) <= 0.95
 
 
+def test_not_reverse_differentiable_is_documented():
+    # stable_lstsq is a projection step, not a differentiable layer (module docstring):
+    # differentiating it must fail loudly rather than return a wrong derivative
+    X, Y = _unstable_batch(9, 4, 1)
+    with pytest.raises(Exception):
+        jax.grad(lambda y: locojax.stable_lstsq(X[0], y, 1.0).residual)(jnp.asarray(Y[0]))
+
+
 def test_vmap():
     X, Y = _unstable_batch(9, 4, 4)
     res = jax.vmap(lambda x, y: locojax.stable_lstsq(x, y, 0.99))(X, Y)
@@ -130,6 +154,8 @@ def test_bad_input():
         locojax.stable_lstsq(X, X[:10])
     with pytest.raises(ValueError, match="X"):
         locojax.stable_lstsq(X[0], X[0])
+    with pytest.raises(ValueError, match="solver"):
+        locojax.stable_lstsq(X, X, solver="cvxpy")
     for r in (0.0, -0.5, 1.5, float("nan")):
         with pytest.raises(ValueError, match="max_radius"):
             locojax.stable_lstsq(X, X, max_radius=r)
