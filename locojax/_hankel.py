@@ -1,0 +1,161 @@
+r"""The Gram matrix of block Hankel data, built from lagged correlations (method.md section 3).
+
+For one experiment with samples w_t = [u_t; y_t] in R^q (q = m + p), t = 0..T-1, and a
+horizon of s block rows, the block Hankel matrix H has 2s block rows and N = T - 2s + 1
+columns; column j is [w_j; w_{j+1}; ...; w_{j+2s-1}]. Its Gram matrix G = H H^T has the
+(q, q) blocks
+
+    G_ab = sum_{j=0}^{N-1} w_{j+a} w_{j+b}^T,      a, b = 0..2s-1.
+
+For b = a + k this is a lag-k correlation over the window t = a..a+N-1, i.e. the
+full-record lag-k correlation R_k = sum_{t=0}^{T-1-k} w_t w_{t+k}^T minus a head
+(t < a, at most 2s-1 terms) and a tail (t >= a + N, at most 2s-1 terms). The 2s full
+correlations cost O(T * 2s * q^2) and are accumulated over chunks of the record, so
+memory is O(chunk * 2s * q), never O(T * 2s * q). Grams of chunks and of experiments add
+(eq. 12-15: Hankel blocks of experiments are stacked column-wise).
+
+The fallback factor (:func:`hankel_r_factor`) is the triangular factor of H^T by a
+chunked (TSQR) QR of the Hankel columns, accurate to machine precision where the Gram is
+numerically singular (noise-free data); it costs O(T (2sq)^2).
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+_HIGHEST = jax.lax.Precision.HIGHEST
+
+# Incremented at trace time only; tests use it to check that repeated calls with the
+# same shapes do not retrace.
+TRACE_COUNT = {"gram": 0, "qr": 0}
+
+
+def _numpy_block_products(Z):
+    Z = np.asarray(Z)
+    return np.stack([Z.T @ Z, Z[:-1].T @ Z[1:], Z[:-2].T @ Z[2:]])
+
+
+def _block_products(Z: Float[Array, "blocks width"]) -> Float[Array, "3 width width"]:
+    """[Z^T Z, Z[:-1]^T Z[1:], Z[:-2]^T Z[2:]]: the only O(T) work of the Gram.
+
+    On the CPU backend the three products go to numpy's BLAS through
+    ``jax.pure_callback``: XLA's CPU float64 matrix product is 2-4x slower than OpenBLAS
+    here (measured), and this is the step that scales with the record length. On other
+    backends they are XLA dots. (Not differentiable; identification need not be.)
+    """
+    width = Z.shape[1]
+    if jax.default_backend() == "cpu":
+        shape = jax.ShapeDtypeStruct((3, width, width), Z.dtype)
+        return jax.pure_callback(_numpy_block_products, shape, Z, vmap_method="sequential")
+    return jnp.stack(
+        [
+            jnp.dot(Z.T, Z, precision=_HIGHEST),
+            jnp.dot(Z[:-1].T, Z[1:], precision=_HIGHEST),
+            jnp.dot(Z[:-2].T, Z[2:], precision=_HIGHEST),
+        ]
+    )
+
+
+@eqx.filter_jit
+def lagged_correlations(w: Float[Array, "time q"], s: int) -> Float[Array, "2s q q"]:
+    r"""R_k = sum_{t=0}^{T-1-k} w_t w_{t+k}^T for k = 0..2s-1.
+
+    The record, zero-padded to a multiple of s, is viewed as blocks z_j = [w_{js}; ...;
+    w_{js+s-1}] (a reshape, no copy of the lagged data). A pair (t, t + k) with
+    t = js + i lies in blocks j and j + d, d = floor((i + k) / s) in {0, 1, 2}, so
+    R_k = sum_i (Z_d)_{i, (i+k) mod s} with Z_d = sum_j z_j z_{j+d}^T: three products of
+    a (T/s, sq) matrix, O(T s q^2) flops, O(T q) memory.
+    """
+    T, q = w.shape
+    nblocks = -(-(T + 2 * s) // s)  # zero padding >= 2s: lags never wrap into data
+    wpad = jnp.concatenate([w, jnp.zeros((nblocks * s - T, q), w.dtype)], axis=0)
+    Zd = _block_products(wpad.reshape(nblocks, s * q)).reshape(3, s, q, s, q)
+    # Zcat[i, j] = sum over blocks of w_{js'+i} w_{...+j}^T with j = d s + i' in [0, 3s)
+    Zcat = Zd.transpose(1, 0, 3, 2, 4).reshape(s, 3 * s, q, q)
+    return jnp.sum(_skew_left(Zcat)[:, : 2 * s], axis=0)  # R_k = sum_i Zcat[i, i + k]
+
+
+def _skew_left(M):
+    """Y[i, k] = M[i, i + k] (zero past the end), by a pad-and-reshape (no gather)."""
+    r, c = M.shape[:2]
+    tail = M.shape[2:]
+    Mp = jnp.concatenate([M, jnp.zeros((r, 1, *tail), M.dtype)], axis=1).reshape(r * (c + 1), *tail)
+    Mp = jnp.concatenate([Mp, jnp.zeros((r, *tail), M.dtype)], axis=0)
+    return Mp.reshape(r, c + 2, *tail)[:, :c]
+
+
+def _skew_right(M):
+    """X[a, b] = M[a, b - a] for b >= a (zero for b < a), n x n from an n x n M."""
+    n = M.shape[0]
+    tail = M.shape[2:]
+    Mp = jnp.concatenate([M, jnp.zeros((n, n, *tail), M.dtype)], axis=1).reshape(2 * n * n, *tail)
+    return Mp[: n * (2 * n - 1)].reshape(n, 2 * n - 1, *tail)[:, :n]
+
+
+def _window_products(v: Float[Array, "rows q"], lags: int) -> Float[Array, "rows lags q q"]:
+    """P[t, k] = v_t v_{t+k}^T, with v_{t+k} = 0 past the end of v."""
+    rows, q = v.shape
+    vpad = jnp.concatenate([v, jnp.zeros((lags, q), v.dtype)], axis=0)
+    idx = np.arange(rows)[:, None] + np.arange(lags)[None, :]
+    return jnp.einsum("tq,tkr->tkqr", v, vpad[idx], precision=_HIGHEST)
+
+
+def _cumsum0(x):
+    # Unrolled running sum over the short leading axis (<= 2s): XLA's CPU cumsum of
+    # these small 4-D arrays costs ~1 ms, the adds ~20 us.
+    out = [x[0]]
+    for i in range(1, x.shape[0]):
+        out.append(out[-1] + x[i])
+    return jnp.stack(out)
+
+
+@eqx.filter_jit
+def hankel_gram(w: Float[Array, "time q"], s: int) -> Float[Array, "rows rows"]:
+    r"""G = H H^T of the 2s-block-row Hankel matrix of ``w``, rows ordered (block, channel).
+
+    Row ``i * q + c`` of H is channel c of w at time j + i (column j). Needs T >= 2s.
+    """
+    TRACE_COUNT["gram"] += 1
+    T, q = w.shape
+    lags = 2 * s
+    R = lagged_correlations(w, s)  # (2s, q, q)
+    # head[a, k] = sum_{t<a} w_t w_{t+k}^T (t + k < 2s - 1 whenever it is used)
+    ph = _window_products(w[: lags - 1], lags)
+    head = _cumsum0(jnp.concatenate([jnp.zeros((1, lags, q, q), w.dtype), ph], axis=0))
+    # tail[a, k] = sum over the last 2s-1 samples tau >= a of v_tau v_{tau+k}^T
+    pt = _window_products(w[T - lags + 1 :], lags)
+    tail = _cumsum0(jnp.concatenate([jnp.zeros((1, lags, q, q), w.dtype), pt[::-1]], axis=0))[::-1]
+    upper = R[None] - head - tail  # upper[a, k] = G_{a, a+k}, valid for a + k < 2s
+    X = _skew_right(upper).transpose(0, 2, 1, 3).reshape(lags * q, lags * q)  # G's upper blocks
+    blk = np.arange(lags * q) // q
+    return jnp.where(blk[None, :] >= blk[:, None], X, X.T)
+
+
+@eqx.filter_jit
+def hankel_r_factor(
+    w: Float[Array, "time q"], s: int, perm: tuple[int, ...]
+) -> Float[Array, "rows rows"]:
+    r"""Upper-triangular R with H_perm^T = Q R, by QR over chunks of Hankel columns (TSQR).
+
+    ``perm`` reorders the Hankel rows (a static tuple of 2sq row indices). Then
+    H_perm H_perm^T = R^T R, so L = R^T is the lower factor of the permuted Gram.
+    """
+    TRACE_COUNT["qr"] += 1
+    T, q = w.shape
+    perm = np.asarray(perm)
+    width = 2 * s * q
+    ncols = T - 2 * s + 1
+    L = int(max(width, min(4 * width, -(-ncols // 8) * 8)))
+    nchunks = -(-ncols // L)
+    wpad = jnp.concatenate([w, jnp.zeros((nchunks * L + 2 * s, q), w.dtype)], axis=0)
+    blk, ch = perm // q, perm % q
+
+    def body(c, R):
+        j = c * L + jnp.arange(L)
+        cols = wpad[j[:, None] + blk[None, :], ch[None, :]]  # (L, width): columns of H^T
+        cols = jnp.where((j < ncols)[:, None], cols, 0.0)
+        return jnp.linalg.qr(jnp.concatenate([R, cols], axis=0), mode="r")
+
+    return jax.lax.fori_loop(0, nchunks, body, jnp.zeros((width, width), w.dtype))

@@ -1,0 +1,436 @@
+r"""PO-MOESP subspace identification, one or several experiments (method.md section 3).
+
+Model (eq. 5): x_{t+1} = A x_t + B u_t,  y_t = C x_t + D u_t + v_t.
+
+Steps, for horizon s (block rows) and w_t = [u_t; y_t] (channels scaled to unit RMS):
+
+1. Gram G = sum_k H^k H^k^T of the 2s-block-row Hankel matrices of the K experiments
+   (eq. 12-15: Hankel blocks stacked column-wise, never the raw signals glued), built from
+   lagged correlations without forming H (``_hankel.py``).
+2. Rows reordered to [U_f; U_p; Y_p; Y_f] (eq. 7) and G = L L^T by Cholesky. When G is
+   not numerically positive definite (noise-free data, collinear channels) L is instead
+   the transposed R factor of a chunked QR of the Hankel columns, as SLICOT IB01MD does.
+3. SVD of [L42 L43] (future outputs against the instrument [U_p; Y_p], future inputs
+   projected out): Gamma_s = U_n S_n^{1/2} (eq. 8-9); C = Gamma(1:p, :), A solves the
+   shift equation Gamma(1:(s-1)p, :) A = Gamma(p+1:sp, :) (eq. 10).
+4. B, D from the same factor (eq. 11, no second pass over the data): with U_perp the
+   left null space of Gamma_s, the data equation Y_f = Gamma_s X_f + H_s(B, D) U_f + V_f
+   gives U_perp^T Y_f = U_perp^T H_s U_f + U_perp^T V_f, whose least-squares solution over
+   all Hankel columns, in terms of L, is
+
+       min_{B,D} || U_perp^T L41 - U_perp^T H_s(B, D) L11 ||_F,
+
+   linear in (B, D) since H_s is block lower-triangular Toeplitz with blocks D, CB, CAB, ...
+   (the state, whatever it is in each column and each experiment, drops out exactly).
+5. x0 of each experiment by eq. 16 (``estimate_x0``) on a prefix of its record.
+"""
+
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._hankel import TRACE_COUNT, hankel_gram, hankel_r_factor
+from ._statespace import StateSpace
+from ._x0 import estimate_x0
+
+_HIGHEST = jax.lax.Precision.HIGHEST
+
+# A Cholesky pivot L_ii^2 below this fraction of G_ii means row i of the Hankel data is a
+# linear combination of earlier rows to ~10 digits; the Cholesky factor then carries
+# errors of order sqrt(eps) in those columns, so the QR fallback is used instead.
+_CHOLESKY_RTOL = 1e-10
+
+# The B, D least-squares matrix is formed explicitly up to this many entries; above it,
+# its normal equations are accumulated in Kronecker form instead.
+_BD_DENSE_MAX = 4_000_000
+
+_DEFAULT_HORIZON = 20
+
+
+class PoMoespResult(eqx.Module):
+    """Result of :func:`po_moesp`.
+
+    Attributes:
+        model: the identified :class:`StateSpace` (in the caller's units).
+        x0: (experiments, states) initial state of each experiment, in the model's basis.
+        singular_values: singular values of [L42 L43] (eq. 8), largest first, computed
+            on channels scaled to unit RMS; plot them to choose an order.
+        order: the model order n.
+        horizon: the number of block rows s.
+    """
+
+    model: StateSpace
+    x0: Float[Array, "experiments states"]
+    singular_values: Float[Array, " values"]
+    order: int = eqx.field(static=True)
+    horizon: int = eqx.field(static=True)
+
+
+def _is_traced(*arrays) -> bool:
+    return any(isinstance(a, jax.core.Tracer) for a in arrays)
+
+
+def _as_experiments(u, y) -> tuple[list, list]:
+    """Normalise (u, y) to two equal-length lists of float64 (T_k, m) / (T_k, p) arrays."""
+    multi_u = isinstance(u, Sequence) and not isinstance(u, str)
+    multi_y = isinstance(y, Sequence) and not isinstance(y, str)
+    if multi_u != multi_y:
+        raise ValueError(
+            "po_moesp: u and y must both be arrays (one experiment) or both be sequences of "
+            f"arrays (one per experiment); got u as {type(u).__name__} and y as {type(y).__name__}"
+        )
+    us = list(u) if multi_u else [u]
+    ys = list(y) if multi_y else [y]
+    if len(us) == 0:
+        raise ValueError("po_moesp: u and y must contain at least one experiment")
+    if len(us) != len(ys):
+        raise ValueError(
+            f"po_moesp: u has {len(us)} experiments but y has {len(ys)}; pass one (u, y) pair per experiment"
+        )
+    us = [jnp.asarray(a, dtype=jnp.float64) for a in us]
+    ys = [jnp.asarray(a, dtype=jnp.float64) for a in ys]
+    for k, (uk, yk) in enumerate(zip(us, ys)):
+        where = f" (experiment {k})" if multi_u else ""
+        if yk.ndim != 2:
+            raise ValueError(f"po_moesp: y{where} must be 2-D (time, outputs), got shape {yk.shape}")
+        if uk.ndim != 2:
+            raise ValueError(
+                f"po_moesp: u{where} must be 2-D (time, inputs), got shape {uk.shape}; "
+                "use shape (time, 0) for an autonomous system"
+            )
+        if uk.shape[0] != yk.shape[0]:
+            raise ValueError(
+                f"po_moesp: u{where} has {uk.shape[0]} samples but y has {yk.shape[0]}; they must match"
+            )
+        if uk.shape[1] != us[0].shape[1]:
+            raise ValueError(
+                f"po_moesp: u (experiment {k}) has {uk.shape[1]} channels but experiment 0 has "
+                f"{us[0].shape[1]}; all experiments need the same inputs"
+            )
+        if yk.shape[1] != ys[0].shape[1]:
+            raise ValueError(
+                f"po_moesp: y (experiment {k}) has {yk.shape[1]} channels but experiment 0 has "
+                f"{ys[0].shape[1]}; all experiments need the same outputs"
+            )
+    if ys[0].shape[1] == 0:
+        raise ValueError("po_moesp: y must have at least one output channel")
+    return us, ys
+
+
+@eqx.filter_jit
+def _stats(u: Float[Array, "time m"], y: Float[Array, "time p"]):
+    """Finiteness flags and per-channel sums of squares, one pass."""
+    return jnp.all(jnp.isfinite(u)), jnp.all(jnp.isfinite(y)), jnp.sum(u * u, axis=0), jnp.sum(y * y, axis=0)
+
+
+def _scaled_data(u, y, su, sy, check: bool):
+    w = jnp.concatenate([u / su[None, :], y / sy[None, :]], axis=1)
+    if check:
+        w = eqx.error_if(w, ~jnp.all(jnp.isfinite(w)), "po_moesp: u or y contains NaN or inf")
+    return w
+
+
+@eqx.filter_jit
+def _experiment_gram(u, y, su, sy, s: int, check: bool):
+    return hankel_gram(_scaled_data(u, y, su, sy, check), s)
+
+
+@eqx.filter_jit
+def _experiment_r(u, y, su, sy, s: int, perm: tuple[int, ...]):
+    return hankel_r_factor(_scaled_data(u, y, su, sy, False), s, perm)
+
+
+def _row_perm(s: int, m: int, p: int) -> tuple[int, ...]:
+    """Hankel rows (block i, channel c) -> order [U_f; U_p; Y_p; Y_f] (eq. 7)."""
+    q = m + p
+    uf = [i * q + c for i in range(s, 2 * s) for c in range(m)]
+    up = [i * q + c for i in range(s) for c in range(m)]
+    yp = [i * q + m + c for i in range(s) for c in range(p)]
+    yf = [i * q + m + c for i in range(s, 2 * s) for c in range(p)]
+    return tuple(uf + up + yp + yf)
+
+
+@eqx.filter_jit
+def _cholesky(G, perm: tuple[int, ...]):
+    idx = np.asarray(perm)
+    Gp = G[idx][:, idx]
+    L = jnp.linalg.cholesky(Gp)
+    d = jnp.diagonal(Gp)
+    ratio = jnp.diagonal(L) ** 2 / jnp.where(d > 0, d, 1.0)
+    ok = jnp.all(jnp.isfinite(L)) & (jnp.min(ratio) > _CHOLESKY_RTOL)
+    return jnp.where(jnp.isfinite(L), L, 0.0), ok
+
+
+@eqx.filter_jit
+def _combine_r(Rs):
+    R = Rs[0] if len(Rs) == 1 else jnp.linalg.qr(jnp.concatenate(Rs, axis=0), mode="r")
+    return R.T
+
+
+def _qr_factor(us, ys, su, sy, s, perm):
+    return _combine_r([_experiment_r(uk, yk, su, sy, s, perm) for uk, yk in zip(us, ys)])
+
+
+@eqx.filter_jit
+def _factor_svd(G, s: int, m: int, p: int):
+    TRACE_COUNT["factor"] = TRACE_COUNT.get("factor", 0) + 1
+    L, ok = _cholesky(G, _row_perm(s, m, p))
+    Uo, S = _subspace(L, s, m, p)
+    return L, ok, Uo, S
+
+
+def _x0_all(model, us, ys, x0_len: tuple[int, ...]):
+    # eq. 16 on the first x0_len[k] samples of experiment k
+    return jnp.stack([estimate_x0(model, uk[:T], yk[:T]) for uk, yk, T in zip(us, ys, x0_len)])
+
+
+@eqx.filter_jit
+def _finish(L, Uo, S, su, sy, us, ys, n: int, s: int, m: int, p: int, feedthrough: bool, x0_len):
+    TRACE_COUNT["finish"] = TRACE_COUNT.get("finish", 0) + 1
+    gamma, A, C = _shift_a(Uo, S, n, p)
+    B, D = _bd(L, Uo, A, C, s, m, p, feedthrough)
+    model = _unscale(A, B, C, D, su, sy)
+    return model, _x0_all(model, us, ys, x0_len), gamma
+
+
+@eqx.filter_jit
+def _finish_with_a(L, Uo, A, C, su, sy, us, ys, s: int, m: int, p: int, feedthrough: bool, x0_len):
+    B, D = _bd(L, Uo, A, C, s, m, p, feedthrough)
+    model = _unscale(A, B, C, D, su, sy)
+    return model, _x0_all(model, us, ys, x0_len)
+
+
+@eqx.filter_jit
+def _subspace(L, s: int, m: int, p: int):
+    sm, sp = s * m, s * p
+    M = L[2 * sm + sp :, sm : 2 * sm + sp]  # [L42 L43], (sp, sm + sp)
+    Uo, S, _ = jnp.linalg.svd(M, full_matrices=False)
+    return Uo, S
+
+
+@eqx.filter_jit
+def _shift_a(Uo, S, n: int, p: int):
+    gamma = Uo[:, :n] * jnp.sqrt(S[:n])[None, :]  # eq. 9
+    A, *_ = jnp.linalg.lstsq(gamma[:-p], gamma[p:])  # eq. 10
+    return gamma, A, gamma[:p]
+
+
+@eqx.filter_jit
+def _bd(L, Uo, A, C, s: int, m: int, p: int, feedthrough: bool):
+    """B, D minimising ||U_perp^T L41 - U_perp^T H_s(B, D) L11||_F (module docstring, step 4)."""
+    n = A.shape[0]
+    sm, sp = s * m, s * p
+    if m == 0:
+        return jnp.zeros((n, 0), A.dtype), jnp.zeros((p, 0), A.dtype)
+    uperp = Uo[:, n:]  # (sp, r)
+    r = uperp.shape[1]
+    L11 = L[:sm, :sm]
+    L41 = L[2 * sm + sp :, :sm]
+    Lb = uperp.T.reshape(r, s, p).transpose(1, 0, 2)  # Lb[j] = U_perp^T block j, (r, p)
+
+    # U_perp^T H_s = [E_0 Theta, ..., E_{s-1} Theta], Theta = [D; B],
+    # E_j = [Lb_j, N_j], N_j = sum_{i>j} Lb_i C A^{i-j-1} = Lb_{j+1} C + N_{j+1} A.
+    def step(N_next, Lb_next):
+        N = jnp.dot(Lb_next, C, precision=_HIGHEST) + jnp.dot(N_next, A, precision=_HIGHEST)
+        return N, N
+
+    _, Ns = jax.lax.scan(step, jnp.zeros((r, n), A.dtype), Lb[1:][::-1])
+    N = jnp.concatenate([Ns[::-1], jnp.zeros((1, r, n), A.dtype)], axis=0)  # (s, r, n)
+    E = jnp.concatenate([Lb, N], axis=2) if feedthrough else N
+    k = E.shape[2]
+    L11b = L11.reshape(s, m, sm)  # block row j of L11
+    Z = jnp.dot(uperp.T, L41, precision=_HIGHEST)  # (r, sm)
+    if r * sm * k * m <= _BD_DENSE_MAX:
+        M = jnp.einsum("jra,jmc->rcam", E, L11b, precision=_HIGHEST).reshape(r * sm, k * m)
+        # QR of [M z] first: a small SVD least squares on its (km + 1)-row factor.
+        Rz = jnp.linalg.qr(jnp.concatenate([M, Z.reshape(-1, 1)], axis=1), mode="r")
+        theta, *_ = jnp.linalg.lstsq(Rz[: k * m, : k * m], Rz[: k * m, k * m])
+    else:
+        EE = jnp.einsum("jra,krb->jkab", E, E, precision=_HIGHEST)
+        LL = jnp.einsum("jmc,knc->jkmn", L11b, L11b, precision=_HIGHEST)
+        normal = jnp.einsum("jkab,jkmn->ambn", EE, LL, precision=_HIGHEST).reshape(k * m, k * m)
+        rhs = jnp.einsum("jra,rc,jmc->am", E, Z, L11b, precision=_HIGHEST).reshape(-1)
+        theta = jnp.linalg.solve(normal, rhs)
+    theta = theta.reshape(k, m)
+    if feedthrough:
+        return theta[p:], theta[:p]
+    return theta, jnp.zeros((p, m), A.dtype)
+
+
+@eqx.filter_jit
+def _unscale(A, B, C, D, su, sy):
+    # Scaled model: u_s = u / su, y_s = y / sy.
+    return StateSpace(A, B / su[None, :], C * sy[:, None], D * sy[:, None] / su[None, :])
+
+
+def _select_order(sv: np.ndarray, s: int) -> int:
+    """Largest gap in log singular values among orders 1..s-1."""
+    sv = np.asarray(sv, dtype=np.float64)
+    nmax = min(s - 1, sv.size - 1)
+    floor = max(sv[0], np.finfo(np.float64).tiny) * 1e-15
+    logs = np.log(np.maximum(sv[: nmax + 1], floor))
+    return int(np.argmax(logs[:-1] - logs[1:]) + 1)
+
+
+def _default_horizon(order, columns_for) -> int:
+    if order is not None:
+        return max(2, order + 1, 2 * order)
+    s = _DEFAULT_HORIZON
+    while s > 2 and not columns_for(s):
+        s -= 1
+    return s
+
+
+def po_moesp(
+    u,
+    y,
+    order: int | None = None,
+    horizon: int | None = None,
+    *,
+    stable: bool = False,
+    max_radius: float = 0.999,
+    feedthrough: bool = True,
+    scale: bool = True,
+    x0_samples: int | None = 1000,
+) -> PoMoespResult:
+    r"""Identify x_{t+1} = A x_t + B u_t, y_t = C x_t + D u_t by PO-MOESP (method.md eq. 5-16).
+
+    Computes in float64 whatever the caller's dtypes or JAX defaults (inputs are cast).
+
+    Arguments:
+        u: inputs, (time, m) array, or a sequence of such arrays, one per experiment
+            (lengths may differ). m = 0, i.e. shape (time, 0), identifies an autonomous
+            system x_{t+1} = A x_t, y_t = C x_t (B and D are then empty).
+        y: outputs, (time, p) array or a sequence matching ``u``.
+        order: model order n (1 <= n < horizon). ``None`` picks the largest gap in the
+            log singular values: n = argmax_{1 <= i < s} log(sigma_i / sigma_{i+1}).
+            Needs concrete (non-traced) data; pass ``order`` to call under ``jax.jit``.
+        horizon: block rows s (>= 2). Default: max(2, order + 1, 2 * order) when
+            ``order`` is given, else 20, lowered until the data have the 2s(m + p)
+            Hankel columns the method needs (a ValueError says so if even s = 2 fails).
+            Each experiment needs at least 2s samples, and all experiments together at
+            least 2s(m + p) Hankel columns (T_k - 2s + 1 each).
+        stable: if True and the spectral radius of the shift-equation A exceeds
+            ``max_radius``, A is replaced by ``locojax._stability.stable_lstsq`` of the
+            shift equation (eq. 10, method.md section 4) and B, D, x0 are re-estimated
+            for it. A within the bound is left unchanged.
+        max_radius: the spectral-radius bound used with ``stable=True``.
+        feedthrough: estimate D (default). False forces D = 0.
+        scale: scale every channel to unit RMS over all experiments before identifying
+            (better conditioning; undone in the returned model). The singular values are
+            those of the scaled data.
+        x0_samples: x0 of each experiment is estimated (eq. 16) from its first
+            ``x0_samples`` samples (all of them if None or if the record is shorter).
+
+    Returns:
+        :class:`PoMoespResult` with ``model``, ``x0`` (K, n), ``singular_values``,
+        ``order`` and ``horizon``.
+
+    Raises:
+        ValueError: mismatched lengths or channel counts, too few samples for the
+            horizon, order >= horizon, horizon < 2, NaN or inf in the data (under
+            ``jax.jit`` the NaN/inf check is an ``eqx.error_if`` runtime error).
+    """
+    us, ys = _as_experiments(u, y)
+    traced = _is_traced(*us, *ys)
+    m, p = us[0].shape[1], ys[0].shape[1]
+    q = m + p
+    lengths = [uk.shape[0] for uk in us]
+    K = len(us)
+
+    if order is not None:
+        if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
+            raise ValueError(f"po_moesp: order must be a positive integer or None, got {order!r}")
+        order = int(order)
+    if horizon is not None:
+        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)):
+            raise ValueError(f"po_moesp: horizon must be an integer >= 2 or None, got {horizon!r}")
+        horizon = int(horizon)
+        if horizon < 2:
+            raise ValueError(f"po_moesp: horizon must be >= 2 (block rows), got {horizon}")
+
+    def columns_for(s):
+        return all(T >= 2 * s for T in lengths) and sum(T - 2 * s + 1 for T in lengths) >= 2 * s * q
+
+    s = horizon if horizon is not None else _default_horizon(order, columns_for)
+    if order is not None and order >= s:
+        raise ValueError(
+            f"po_moesp: order ({order}) must be smaller than horizon ({s}); raise horizon to at least {order + 1}"
+        )
+    short = [k for k, T in enumerate(lengths) if T < 2 * s]
+    if short:
+        k = short[0]
+        raise ValueError(
+            f"po_moesp: u, y of experiment {k} have {lengths[k]} samples; horizon {s} needs at least "
+            f"{2 * s} per experiment (2 * horizon); lower horizon or drop the experiment"
+        )
+    cols = sum(T - 2 * s + 1 for T in lengths)
+    if cols < 2 * s * q:
+        need = 2 * s * q - cols
+        raise ValueError(
+            f"po_moesp: u, y are too short for horizon {s}: the Hankel matrix has {cols} columns "
+            f"(sum of T_k - 2*horizon + 1) but needs at least 2*horizon*(m+p) = {2 * s * q}; "
+            f"supply {need} more samples or lower horizon"
+        )
+
+    # Channel scaling (one RMS per channel over all experiments) and the host NaN check.
+    stats = [_stats(uk, yk) for uk, yk in zip(us, ys)]
+    if not traced:
+        for k, (fu, fy, _, _) in enumerate(stats):
+            where = f" (experiment {k})" if K > 1 else ""
+            if not bool(fu):
+                raise ValueError(f"po_moesp: u{where} contains NaN or inf; clean or interpolate the input")
+            if not bool(fy):
+                raise ValueError(f"po_moesp: y{where} contains NaN or inf; clean or interpolate the output")
+    xp = jnp if traced else np  # tiny arrays: host numpy avoids dispatching eager kernels
+    if scale:
+        total = float(sum(lengths))
+        rms_u = xp.sqrt(sum(xp.asarray(st[2]) for st in stats) / total)
+        rms_y = xp.sqrt(sum(xp.asarray(st[3]) for st in stats) / total)
+        su = xp.where(rms_u > 0, rms_u, 1.0)
+        sy = xp.where(rms_y > 0, rms_y, 1.0)
+    else:
+        su, sy = xp.ones(m), xp.ones(p)
+    su, sy = jnp.asarray(su, jnp.float64), jnp.asarray(sy, jnp.float64)
+
+    # Steps 1-2: Gram of all experiments (they add), its triangular factor.
+    G = _experiment_gram(us[0], ys[0], su, sy, s, traced)
+    for uk, yk in zip(us[1:], ys[1:]):
+        G = G + _experiment_gram(uk, yk, su, sy, s, traced)
+    perm = _row_perm(s, m, p)
+    L, ok, Uo, S = _factor_svd(G, s, m, p)
+    if traced:
+        L = jax.lax.cond(ok, lambda: L, lambda: _qr_factor(us, ys, su, sy, s, perm))
+        Uo, S = _subspace(L, s, m, p)
+    elif not bool(ok):
+        L = _qr_factor(us, ys, su, sy, s, perm)
+        Uo, S = _subspace(L, s, m, p)
+
+    # Step 3: extended observability matrix, order, A and C.
+    if order is None:
+        if traced:
+            raise ValueError("po_moesp: order=None needs concrete data; pass order= when calling under jax.jit")
+        order = _select_order(np.asarray(S), s)
+    n = order
+    if x0_samples is not None and (isinstance(x0_samples, bool) or int(x0_samples) < 1):
+        raise ValueError(f"po_moesp: x0_samples must be a positive integer or None, got {x0_samples!r}")
+    x0_len = tuple(T if x0_samples is None else min(T, int(x0_samples)) for T in lengths)
+    # Steps 3-5: A, C by the shift equation, B, D from the factor, in the caller's
+    # units; x0 per experiment (eq. 16).
+    model, x0, gamma = _finish(L, Uo, S, su, sy, us, ys, n, s, m, p, bool(feedthrough), x0_len)
+
+    if stable:
+        from ._stability import stable_lstsq  # lazy: the stability module is optional here
+
+        radius = model.spectral_radius()
+        if traced or float(radius) > max_radius:
+            A = stable_lstsq(gamma[:-p], gamma[p:], max_radius).A
+            if traced:
+                A = jnp.where(radius > max_radius, A, model.A)
+            model, x0 = _finish_with_a(L, Uo, A, gamma[:p], su, sy, us, ys, s, m, p, bool(feedthrough), x0_len)
+
+    return PoMoespResult(model=model, x0=x0, singular_values=S, order=n, horizon=s)

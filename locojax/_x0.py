@@ -1,0 +1,63 @@
+"""Initial state of one experiment for a known model (method.md eq. 16)."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._statespace import StateSpace
+
+_HIGHEST = jax.lax.Precision.HIGHEST
+
+
+@eqx.filter_jit
+def estimate_x0(
+    model: StateSpace,
+    u: Float[Array, "time inputs"],
+    y: Float[Array, "time outputs"],
+) -> Float[Array, " states"]:
+    r"""Least-squares initial state x0 of one experiment, with A, B, C, D known (eq. 16).
+
+    The output is y_t = C A^t x0 + (y_t with x0 = 0), so with the free response
+    e_t = y_t - simulate(model, u, 0)_t, x0 solves
+
+        min_x0  sum_t || e_t - C A^t x0 ||^2,
+
+    i.e. [e_0; e_1; ...] = Gamma_T x0 with Gamma_T = [C; C A; ...; C A^{T-1}], solved
+    by an SVD least squares (minimum-norm x0 where the pair (A, C) is unobservable).
+    Computes in float64. Memory is O(T p n) (Gamma_T is formed); pass a prefix of a
+    long record: for a stable model C A^t decays and late samples carry no information
+    on x0.
+
+    Arguments:
+        model: the state-space model.
+        u: (time, inputs) input; (time, 0) for an autonomous model.
+        y: (time, outputs) measured output, same length as ``u``.
+
+    Returns:
+        x0 of shape (states,).
+    """
+    u = jnp.asarray(u, jnp.float64)
+    y = jnp.asarray(y, jnp.float64)
+    if y.ndim != 2 or y.shape[1] != model.noutputs:
+        raise ValueError(f"estimate_x0: y must have shape (time, {model.noutputs}), got {y.shape}")
+    if u.ndim != 2 or u.shape != (y.shape[0], model.ninputs):
+        raise ValueError(
+            f"estimate_x0: u must have shape ({y.shape[0]}, {model.ninputs}) (same length as y), got {u.shape}"
+        )
+    A, B, C, D = (jnp.asarray(M, jnp.float64) for M in (model.A, model.B, model.C, model.D))
+    n = A.shape[0]
+    if n == 0:
+        return jnp.zeros((0,), jnp.float64)
+
+    # One scan for both the zero-state response and the rows C A^t of Gamma_T.
+    def step(carry, u_t):
+        x, CAk = carry
+        y_t = jnp.dot(C, x, precision=_HIGHEST) + jnp.dot(D, u_t, precision=_HIGHEST)
+        x_next = jnp.dot(A, x, precision=_HIGHEST) + jnp.dot(B, u_t, precision=_HIGHEST)
+        return (x_next, jnp.dot(CAk, A, precision=_HIGHEST)), (y_t, CAk)
+
+    _, (forced, gamma) = jax.lax.scan(step, (jnp.zeros(n, jnp.float64), C), u)  # gamma[t] = C A^t
+    free = y - forced
+    x0, *_ = jnp.linalg.lstsq(gamma.reshape(-1, n), free.reshape(-1))
+    return x0
