@@ -18,17 +18,12 @@ import time
 
 import click
 
+from . import locomotion as loco
 from ._atomic import atomic_path, atomic_write
+from ._datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir, subject_07
+from .locomotion import DEFAULT_PRESET, PRESETS
 
 DEFAULT_PATH_SPEC = "line 3; arc 1.5 90; line 2"
-#: The preset ``identify`` uses when ``--preset`` is not given (the lead sets it from
-#: held-out error).
-DEFAULT_PRESET = "heading"
-PRESETS = ("paper", "heading")
-
-
-class NotAvailableError(RuntimeError):
-    """A command needs part of locojax that this build does not have yet."""
 
 
 # --------------------------------------------------------------------------- error boundary
@@ -120,21 +115,6 @@ class _Group(click.Group):
 # --------------------------------------------------------------------------- helpers
 
 
-def _api(name: str):
-    """A function or class of `locojax.locomotion` the lead provides, or a clean error."""
-    try:
-        from . import locomotion
-    except ImportError as err:  # pragma: no cover - the package itself is broken
-        raise NotAvailableError(f"locojax.locomotion cannot be imported: {err}") from None
-    obj = getattr(locomotion, name, None)
-    if obj is None:
-        raise NotAvailableError(
-            f"{name} is not available yet in this version of locojax "
-            "(the locomotion model is not part of this build)"
-        )
-    return obj
-
-
 class _Progress:
     """``progress(message, fraction)`` callback drawing one tqdm bar on stderr."""
 
@@ -217,9 +197,9 @@ def load_trials(files, asf: str | None = None, *, fps: float = 120.0, show_progr
 
 def _load_model(path: str | None):
     if path is None:
-        return _api("load_pretrained")()
+        return loco.load_pretrained()
     p = _existing_file(path, "model file")
-    return _api("LocomotionModel").load(p)
+    return loco.LocomotionModel.load(p)
 
 
 def _jsonable(value):
@@ -270,7 +250,7 @@ def _synthesize_to_files(model, spec: str, speed, fps: float, out: str, gif: str
     segments = parse_path_spec(spec)
     height, speed = _model_height_speed(model, speed)
     path = path_from_segments(segments, speed=speed, fps=fps, height=height)
-    motion = _api("synthesize")(model, path, fps=fps)
+    motion = loco.synthesize(model, path, fps=fps)
     with atomic_path(out) as tmp_bvh:
         write_bvh(tmp_bvh, motion)
         if gif is not None:
@@ -318,7 +298,7 @@ def identify(files, asf, preset, refine, fps, out):
     Example: locojax identify 07_01.amc 07_02.amc --asf 07.asf --out walk.model
     """
     _check_output(out, "model file")
-    identify_locomotion = _api("identify_locomotion")
+    identify_locomotion = loco.identify_locomotion
     motions = load_trials(files, asf, fps=fps)
     kwargs = {} if refine is None else {"refine": refine}
     progress = _Progress("identify")
@@ -381,7 +361,7 @@ def evaluate(model_path, files, asf, fps, as_json):
     stable (all chain models have spectral radius < 1), foot_skate (fraction of frames
     in which a planted foot slides) and path_error (mean root distance from the path, m).
     """
-    evaluate_model = _api("evaluate")
+    evaluate_model = loco.evaluate
     motions = load_trials(files, asf, fps=fps)
     model = _load_model(model_path)
     result = evaluate_model(model, motions)
@@ -390,15 +370,6 @@ def evaluate(model_path, files, asf, fps, as_json):
     else:
         click.echo(f"evaluated on {len(motions)} trials:")
         _print_metrics(_jsonable(result))
-
-
-def _default_data_dir() -> pathlib.Path | None:
-    candidates = []
-    if os.environ.get("LOCOJAX_CMU_DATA"):
-        candidates.append(pathlib.Path(os.environ["LOCOJAX_CMU_DATA"]))
-    candidates.append(pathlib.Path.cwd().parent / "shared" / "data" / "cmu")
-    candidates.append(pathlib.Path(__file__).resolve().parents[2] / "shared" / "data" / "cmu")
-    return next((c for c in candidates if (c / "07").is_dir()), None)
 
 
 @cli.command()
@@ -414,31 +385,31 @@ def demo(data_dir, out_dir, spec):
     subject 07 walks except the last one, its held-out metrics on that trial are printed,
     and that model walks SPEC.
     """
-    from .locomotion import parse_path_spec
-
-    parse_path_spec(spec)
+    loco.parse_path_spec(spec)
     out = pathlib.Path(out_dir)
     if not out.is_dir():
         raise FileNotFoundError(errno.ENOENT, "output directory does not exist", str(out))
-    data = pathlib.Path(data_dir) if data_dir else _default_data_dir()
-    if data_dir and not (data / "07").is_dir():
-        raise FileNotFoundError(errno.ENOENT, "no subject 07 trials (07/*.amc) in the data directory", str(data))
+    data = cmu_data_dir(data_dir)
     if data is not None:
-        trials = sorted((data / "07").glob("*.amc"))
+        asf, trials = subject_07(data)
+        trials = [t for t in trials if t.is_file()]
         if len(trials) < 2:
-            raise ValueError(f"{data / '07'}: need at least 2 AMC trials to identify and hold one out, found {len(trials)}")
-        asf = data / "07" / "07.asf"
+            raise ValueError(f"{asf.parent}: need at least 2 AMC trials to identify and hold one out, found {len(trials)}")
         train, test = trials[:-1], trials[-1:]
-        click.echo(f"identifying a model from {len(train)} CMU subject 07 trials in {data / '07'} ...")
+        click.echo(f"identifying a '{DEFAULT_PRESET}' model from {len(train)} CMU subject 07 trials in {asf.parent} ...")
         motions = load_trials([str(t) for t in train], str(asf))
         progress = _Progress("identify")
+        start = time.perf_counter()
         try:
-            model = _api("identify_locomotion")(motions, preset=DEFAULT_PRESET, progress=progress)
+            model = loco.identify_locomotion(motions, preset=DEFAULT_PRESET, progress=progress)
         finally:
             progress.close()
-        result = _api("evaluate")(model, load_trials([str(t) for t in test], str(asf)))
-        click.echo(f"held-out metrics on {test[0].name}:")
+        click.echo(f"identified in {time.perf_counter() - start:.1f} s")
+        result = loco.evaluate(model, load_trials([str(t) for t in test], str(asf)))
+        result.pop("trials", None)
+        click.echo(f"held-out metrics on {test[0].name} (initial states from its first 0.5 s):")
         _print_metrics(_jsonable(result))
+        click.echo(CMU_ACKNOWLEDGEMENT)
     else:
         click.echo("no CMU data found (pass --data DIR to identify a model); using the pretrained model")
         model = _load_model(None)

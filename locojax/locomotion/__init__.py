@@ -32,3 +32,17 @@ from ._paths import real_path_from_motion as real_path_from_motion
 from ._paths import split_path as split_path
 
 # -- model exports (the lead's) below --
+from ._model import DEFAULT_PRESET as DEFAULT_PRESET
+from ._model import PRESETS as PRESETS
+from ._model import Block as Block
+from ._model import LocomotionModel as LocomotionModel
+from ._model import Preset as Preset
+from ._model import chain_cascade as chain_cascade
+from ._model import chain_vaf as chain_vaf
+from ._model import evaluate as evaluate
+from ._model import identify_locomotion as identify_locomotion
+from ._model import load_pretrained as load_pretrained
+from ._model import synthesize as synthesize
+from ._model import synthesize_batch as synthesize_batch
+from ._paths import gait_phase as gait_phase
+from ._paths import phase_features as phase_features

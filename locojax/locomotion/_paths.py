@@ -599,3 +599,40 @@ def path_to_heading_frame(
     forward = v[:, 0] * s + v[:, 2] * c
     left = v[:, 0] * c - v[:, 2] * s
     return jnp.stack([forward, left, v[:, 1]], axis=1)
+
+
+# --------------------------------------------------------------------------- gait phase (JAX)
+
+#: Pass band (Hz) of the lateral sway used to estimate the stride phase: walking strides
+#: run at 0.7-1.1 Hz; the step frequency (twice that) must stay outside.
+STRIDE_BAND_HZ = (0.4, 1.6)
+
+
+def gait_phase(
+    lateral: Float[Array, " time"], fps: float, band: tuple[float, float] = STRIDE_BAND_HZ
+) -> Float[Array, " time"]:
+    """Stride phase (radians) from the pelvis's lateral sway, via the analytic signal.
+
+    The pelvis sways once per stride toward the stance foot, so the phase of the sway is
+    a gait phase that any path with a zig-zag provides (a recorded one, or an artificial
+    one after the oscillation model added its zig-zag). The sway is mirror-padded on both
+    sides (to limit edge ringing), band-passed to ``band`` and turned into its analytic
+    signal in the frequency domain (a Hilbert transform); the phase is its angle, wrapped
+    to (-pi, pi]. JAX-traceable (``jit``, ``vmap``).
+    """
+    x = jnp.asarray(lateral)
+    x = x - jnp.mean(x)
+    T = x.shape[0]
+    padded = jnp.concatenate([x[::-1], x, x[::-1]])
+    f = jnp.fft.fftfreq(3 * T, d=1.0 / fps)
+    gain = jnp.where((f > band[0]) & (f < band[1]), 2.0, 0.0)  # positive band only: analytic
+    z = jnp.fft.ifft(jnp.fft.fft(padded) * gain)[T : 2 * T]
+    return jnp.angle(z)
+
+
+def phase_features(phase: Float[Array, " time"], harmonics: int) -> Float[Array, "time features"]:
+    """[cos k phi, sin k phi] for k = 1..harmonics: inputs from which a linear model can
+    build any periodic joint-angle pattern up to that harmonic of the stride."""
+    k = jnp.arange(1, harmonics + 1, dtype=phase.dtype)
+    arg = phase[:, None] * k[None, :]
+    return jnp.stack([jnp.cos(arg), jnp.sin(arg)], axis=2).reshape(phase.shape[0], 2 * harmonics)

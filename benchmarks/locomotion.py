@@ -1,0 +1,95 @@
+"""Held-out accuracy and identification speed of the locomotion model (issue 5).
+
+Protocol: leave-one-out over subject 07's six walks. For each held-out trial a model is
+identified from the other five; the held-out trial's real pelvis path drives it through
+PS exactly as in synthesis, initial states are fitted to its first 0.5 s and errors are
+counted on the rest (``locojax.locomotion.evaluate``). Reported per preset: mean VAF,
+per-chain VAF, foot skate (synthesised vs the recordings measured the same way), path
+error, stability, and the warm time to identify a model from four trials.
+
+    python benchmarks/locomotion.py [--data DIR] [--presets paper heading] [--refine]
+
+The data used in this project was obtained from mocap.cs.cmu.edu. The database was
+created with funding from NSF EIA-0196217.
+"""
+
+import argparse
+import platform
+import statistics
+import sys
+import time
+
+import jax
+import numpy as np
+
+import locojax
+from locojax import io
+from locojax._datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir, subject_07
+from locojax.locomotion import evaluate, identify_locomotion
+
+
+def load_trials(data):
+    asf, amcs = subject_07(data)
+    return [io.read_amc(a, asf) for a in amcs], [a.stem for a in amcs]
+
+
+def loo(motions, names, preset, refine):
+    rows = []
+    for k in range(len(motions)):
+        train = [m for j, m in enumerate(motions) if j != k]
+        model = identify_locomotion(train, preset=preset, refine=refine)
+        r = evaluate(model, [motions[k]])
+        rows.append((names[k], r))
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", default=None, help="CMU data directory (default: ../shared/data/cmu)")
+    ap.add_argument("--presets", nargs="+", default=["paper", "heading"])
+    ap.add_argument("--refine", action="store_true", help="also report refined models")
+    args = ap.parse_args(argv)
+    data = cmu_data_dir(args.data)
+    if data is None:
+        sys.exit("CMU data not found: pass --data or set LOCOJAX_CMU_DATA")
+    motions, names = load_trials(data)
+    print(f"# locojax {locojax.__version__}, jax {jax.__version__}, {platform.machine()}, {platform.python_version()}")
+    print(f"# {CMU_ACKNOWLEDGEMENT}")
+    variants = [(p, False) for p in args.presets] + ([(p, True) for p in args.presets] if args.refine else [])
+    print("\n## Leave-one-out over subject 07 (VAF %, total-variance form; x0 from the first 0.5 s)\n")
+    print("| preset | refine | mean VAF | S1 | S2 | S3 | S4 | S5 | foot skate (rec.) | path error m | stable |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for preset, refine in variants:
+        rows = loo(motions, names, preset, refine)
+        ch = {c: np.mean([r["chains"][c] for _, r in rows]) for c in ("S1", "S2", "S3", "S4", "S5")}
+        mean = np.mean([r["mean_vaf"] for _, r in rows])
+        fs = np.mean([r["foot_skate"] for _, r in rows])
+        fr = np.mean([r["foot_skate_recorded"] for _, r in rows])
+        pe = np.mean([r["path_error"] for _, r in rows])
+        st = all(r["stable"] for _, r in rows)
+        print(
+            f"| {preset} | {'yes' if refine else 'no'} | {mean:.1f} | "
+            + " | ".join(f"{ch[c]:.1f}" for c in ch)
+            + f" | {100 * fs:.1f} % ({100 * fr:.1f} %) | {pe:.3f} | {st} |"
+        )
+        per_trial = ", ".join(f"{n} {r['mean_vaf']:.1f}" for n, r in rows)
+        print(f"|  | per held-out trial: {per_trial} |||||||||")
+
+    print("\n## Identification time, four trials, warm (median of 5)\n")
+    print("| preset | refine | compile+first s | warm median s |")
+    print("|---|---|---|---|")
+    for preset, refine in variants:
+        t0 = time.perf_counter()
+        identify_locomotion(motions[:4], preset=preset, refine=refine)
+        first = time.perf_counter() - t0
+        times = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            model = identify_locomotion(motions[:4], preset=preset, refine=refine)
+            jax.block_until_ready(model.chains[0].model.A)
+            times.append(time.perf_counter() - t0)
+        print(f"| {preset} | {'yes' if refine else 'no'} | {first:.2f} | {statistics.median(times):.3f} |")
+
+
+if __name__ == "__main__":
+    main()
