@@ -7,13 +7,18 @@ counted on the rest (``locojax.locomotion.evaluate``). Reported per preset: mean
 per-chain VAF, foot skate (synthesised vs the recordings measured the same way), path
 error, stability, and the warm time to identify a model from four trials.
 
-    python benchmarks/locomotion.py [--data DIR] [--presets paper heading] [--refine]
+    python benchmarks/locomotion.py [--data DIR] [--presets paper heading] [--refine] [--stability]
+
+``--stability`` also identifies every fold without the stability constraint and reports
+which chain models came out with spectral radius above the bound, and the held-out VAF
+with and without the constraint (issue 3's question on the locomotion chains).
 
 The data used in this project was obtained from mocap.cs.cmu.edu. The database was
 created with funding from NSF EIA-0196217.
 """
 
 import argparse
+import dataclasses
 import platform
 import statistics
 import sys
@@ -25,7 +30,7 @@ import numpy as np
 import locojax
 from locojax import io
 from locojax._datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir, subject_07
-from locojax.locomotion import evaluate, identify_locomotion
+from locojax.locomotion import PRESETS, evaluate, identify_locomotion
 
 
 def load_trials(data):
@@ -48,6 +53,7 @@ def main(argv=None):
     ap.add_argument("--data", default=None, help="CMU data directory (default: ../shared/data/cmu)")
     ap.add_argument("--presets", nargs="+", default=["paper", "heading"])
     ap.add_argument("--refine", action="store_true", help="also report refined models")
+    ap.add_argument("--stability", action="store_true", help="also identify without the stability constraint")
     args = ap.parse_args(argv)
     data = cmu_data_dir(args.data)
     if data is None:
@@ -55,7 +61,10 @@ def main(argv=None):
     motions, names = load_trials(data)
     print(f"# locojax {locojax.__version__}, jax {jax.__version__}, {platform.machine()}, {platform.python_version()}")
     print(f"# {CMU_ACKNOWLEDGEMENT}")
-    variants = [(p, False) for p in args.presets] + ([(p, True) for p in args.presets] if args.refine else [])
+    presets = [PRESETS[p] for p in args.presets]
+    if args.stability:
+        presets += [dataclasses.replace(PRESETS[p], name=f"{p} (unconstrained)", stable=False) for p in args.presets]
+    variants = [(p, False) for p in presets] + ([(p, True) for p in presets[: len(args.presets)]] if args.refine else [])
     print("\n## Leave-one-out over subject 07 (VAF %, total-variance form; x0 from the first 0.5 s)\n")
     print("| preset | refine | mean VAF | S1 | S2 | S3 | S4 | S5 | foot skate (rec.) | path error m | stable |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
@@ -67,18 +76,21 @@ def main(argv=None):
         fr = np.mean([r["foot_skate_recorded"] for _, r in rows])
         pe = np.mean([r["path_error"] for _, r in rows])
         st = all(r["stable"] for _, r in rows)
+        unstable = sorted({k for _, r in rows for k, v in r["spectral_radius"].items() if k != "oscillation" and v >= 0.999})
         print(
-            f"| {preset} | {'yes' if refine else 'no'} | {mean:.1f} | "
+            f"| {preset.name} | {'yes' if refine else 'no'} | {mean:.1f} | "
             + " | ".join(f"{ch[c]:.1f}" for c in ch)
             + f" | {100 * fs:.1f} % ({100 * fr:.1f} %) | {pe:.3f} | {st} |"
         )
+        if not preset.stable:
+            print(f"|  | models with spectral radius >= 0.999 in some fold: {', '.join(unstable) or 'none'} |||||||||")
         per_trial = ", ".join(f"{n} {r['mean_vaf']:.1f}" for n, r in rows)
         print(f"|  | per held-out trial: {per_trial} |||||||||")
 
     print("\n## Identification time, four trials, warm (median of 5)\n")
     print("| preset | refine | compile+first s | warm median s |")
     print("|---|---|---|---|")
-    for preset, refine in variants:
+    for preset, refine in variants[: len(args.presets)] + [v for v in variants if v[1]][:1]:
         t0 = time.perf_counter()
         identify_locomotion(motions[:4], preset=preset, refine=refine)
         first = time.perf_counter() - t0
@@ -88,7 +100,7 @@ def main(argv=None):
             model = identify_locomotion(motions[:4], preset=preset, refine=refine)
             jax.block_until_ready(model.chains[0].model.A)
             times.append(time.perf_counter() - t0)
-        print(f"| {preset} | {'yes' if refine else 'no'} | {first:.2f} | {statistics.median(times):.3f} |")
+        print(f"| {preset.name} | {'yes' if refine else 'no'} | {first:.2f} | {statistics.median(times):.3f} |")
 
 
 if __name__ == "__main__":

@@ -17,19 +17,47 @@ memory is O(chunk * 2s * q), never O(T * 2s * q). Grams of chunks and of experim
 The fallback factor (:func:`hankel_r_factor`) is the triangular factor of H^T by a
 chunked (TSQR) QR of the Hankel columns, accurate to machine precision where the Gram is
 numerically singular (noise-free data); it costs O(T (2sq)^2).
+
+Compilation per length bucket: the kernels take a record zero-padded to
+:func:`bucket_length` (T) samples and the true length T as a traced integer, so records
+of different lengths in one bucket share one compiled kernel (XLA compiles per shape;
+compiling is what dominates short records). Zero samples add nothing to the lagged
+correlations; the tail correction is read at the true end by a dynamic slice, and the
+QR masks Hankel columns j >= N.
 """
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, Float, Int
 
 _HIGHEST = jax.lax.Precision.HIGHEST
 
 # Incremented at trace time only; tests use it to check that repeated calls with the
-# same shapes do not retrace.
+# same shapes (or lengths in one bucket) do not retrace.
 TRACE_COUNT = {"gram": 0, "qr": 0}
+
+# Padded lengths are multiples of max(_BUCKET_MIN, 2^(floor(log2 T) - 4)): 16 buckets per
+# octave above 4096 samples, so padding costs at most 1/16 (~6%) of the O(T) work.
+_BUCKET_MIN = 256
+
+
+def bucket_length(T: int) -> int:
+    """The padded record length for T samples (>= T); lengths in one bucket share a compile."""
+    T = int(T)
+    step = max(_BUCKET_MIN, 1 << max(T.bit_length() - 5, 0))
+    return -(-T // step) * step
+
+
+def pad_rows(x, rows: int):
+    """x cut or zero-padded to ``rows`` samples (numpy on the host, jnp when traced)."""
+    x = x[:rows]
+    extra = rows - x.shape[0]
+    if isinstance(x, jax.core.Tracer):
+        return jnp.concatenate([x, jnp.zeros((extra, x.shape[1]), x.dtype)], axis=0)
+    x = np.asarray(x)
+    return np.concatenate([x, np.zeros((extra, x.shape[1]), x.dtype)], axis=0)
 
 
 def _numpy_block_products(Z):
@@ -102,60 +130,113 @@ def _window_products(v: Float[Array, "rows q"], lags: int) -> Float[Array, "rows
     return jnp.einsum("tq,tkr->tkqr", v, vpad[idx], precision=_HIGHEST)
 
 
-def _cumsum0(x):
-    # Unrolled running sum over the short leading axis (<= 2s): XLA's CPU cumsum of
-    # these small 4-D arrays costs ~1 ms, the adds ~20 us.
-    out = [x[0]]
-    for i in range(1, x.shape[0]):
-        out.append(out[-1] + x[i])
-    return jnp.stack(out)
+def _corrections(ph, pt):
+    """head[a] + tail[a] = sum_{t<a} ph[t] + sum_{i>=a} pt[i], a = 0..2s-1, as one product.
+
+    A triangular 0/1 matrix times the stacked window products: compiles in ~0.06 s where
+    an unrolled running sum of 2s terms took ~0.6 s (measured), and runs as fast.
+    """
+    r = ph.shape[0] + 1  # 2s
+    a, t = np.arange(r)[:, None], np.arange(r - 1)[None, :]
+    tri = np.concatenate([(t < a), (t >= a)], axis=1).astype(np.float64)  # (2s, 4s-2)
+    P = jnp.concatenate([ph, pt], axis=0)
+    return jnp.tensordot(jnp.asarray(tri, P.dtype), P, axes=1, precision=_HIGHEST)
 
 
-@eqx.filter_jit
-def hankel_gram(w: Float[Array, "time q"], s: int) -> Float[Array, "rows rows"]:
-    r"""G = H H^T of the 2s-block-row Hankel matrix of ``w``, rows ordered (block, channel).
+def hankel_gram_padded(
+    w: Float[Array, "padded q"], length: Int[Array, ""], s: int
+) -> Float[Array, "rows rows"]:
+    r"""G = H H^T for the first ``length`` samples of ``w`` (traced; rows past it are zeroed).
 
-    Row ``i * q + c`` of H is channel c of w at time j + i (column j). Needs T >= 2s.
+    Rows ordered (block, channel): row ``i * q + c`` of H is channel c at time j + i.
+    Needs 2s <= length <= padded. Traceable; one trace serves every length.
     """
     TRACE_COUNT["gram"] += 1
-    T, q = w.shape
+    Tp, q = w.shape
     lags = 2 * s
+    w = jnp.where((jnp.arange(Tp, dtype=length.dtype) < length)[:, None], w, 0.0)  # zero padding: adds nothing to R
     R = lagged_correlations(w, s)  # (2s, q, q)
     # head[a, k] = sum_{t<a} w_t w_{t+k}^T (t + k < 2s - 1 whenever it is used)
     ph = _window_products(w[: lags - 1], lags)
-    head = _cumsum0(jnp.concatenate([jnp.zeros((1, lags, q, q), w.dtype), ph], axis=0))
-    # tail[a, k] = sum over the last 2s-1 samples tau >= a of v_tau v_{tau+k}^T
-    pt = _window_products(w[T - lags + 1 :], lags)
-    tail = _cumsum0(jnp.concatenate([jnp.zeros((1, lags, q, q), w.dtype), pt[::-1]], axis=0))[::-1]
-    upper = R[None] - head - tail  # upper[a, k] = G_{a, a+k}, valid for a + k < 2s
+    # tail[a, k] = sum over the last 2s-1 samples tau >= a of v_tau v_{tau+k}^T, read at
+    # the true end of the record (the zero padding beyond it plays v_{tau+k} = 0)
+    end = jax.lax.dynamic_slice_in_dim(w, length - (lags - 1), lags - 1, axis=0)
+    pt = _window_products(end, lags)
+    upper = R[None] - _corrections(ph, pt)  # upper[a, k] = G_{a, a+k}, valid for a + k < 2s
     X = _skew_right(upper).transpose(0, 2, 1, 3).reshape(lags * q, lags * q)  # G's upper blocks
     blk = np.arange(lags * q) // q
     return jnp.where(blk[None, :] >= blk[:, None], X, X.T)
 
 
-@eqx.filter_jit
-def hankel_r_factor(
-    w: Float[Array, "time q"], s: int, perm: tuple[int, ...]
+def _chunk_columns(padded: int, s: int, width: int) -> int:
+    """Hankel columns per TSQR chunk: ~4x the factor's width, from the padded length."""
+    ncols = padded - 2 * s + 1
+    return int(max(width, min(4 * width, -(-ncols // 8) * 8)))
+
+
+def hankel_r_update(
+    R: Float[Array, "rows rows"], w: Float[Array, "padded q"], length: Int[Array, ""], s: int, perm: tuple[int, ...]
 ) -> Float[Array, "rows rows"]:
+    r"""Fold the Hankel columns of the first ``length`` samples of ``w`` into the factor R.
+
+    Returns the upper-triangular R' with [R; H_perm^T] = Q R' (TSQR, chunk by chunk), so
+    starting from R = 0 and folding every experiment gives R'^T R' = sum_k H_k H_k^T
+    (eq. 12-15). ``perm`` (static, 2sq row indices) reorders the Hankel rows. Columns
+    j >= length - 2s + 1 are masked, and only the chunks holding true columns are run
+    (a traced loop bound). Traceable; one trace serves every length.
+    """
+    TRACE_COUNT["qr"] += 1
+    Tp, q = w.shape
+    perm = np.asarray(perm)
+    width = 2 * s * q
+    L = _chunk_columns(Tp, s, width)
+    ncols = length - 2 * s + 1
+    nchunks = (ncols + L - 1) // L
+    wpad = jnp.concatenate([w, jnp.zeros((L + 2 * s, q), w.dtype)], axis=0)
+    blk, ch = perm // q, perm % q
+    rows = np.arange(L)[:, None] + blk[None, :]
+
+    def body(c, R):
+        seg = jax.lax.dynamic_slice_in_dim(wpad, c * L, L + 2 * s, axis=0)
+        cols = seg[rows, ch[None, :]]  # (L, width): columns c L .. c L + L - 1 of H^T
+        cols = jnp.where((c * L + jnp.arange(L, dtype=c.dtype) < ncols)[:, None], cols, 0.0)
+        return jnp.linalg.qr(jnp.concatenate([R, cols], axis=0), mode="r")
+
+    return jax.lax.fori_loop(0, nchunks, body, R)
+
+
+def _pad_to_bucket(w):
+    T = w.shape[0]
+    return pad_rows(w, bucket_length(T)), jnp.asarray(T, dtype=jnp.int32)
+
+
+@eqx.filter_jit
+def _gram_kernel(w, length, s: int):
+    return hankel_gram_padded(w, length, s)
+
+
+@eqx.filter_jit
+def _r_kernel(R, w, length, s: int, perm: tuple[int, ...]):
+    return hankel_r_update(R, w, length, s, perm)
+
+
+def hankel_gram(w: Float[Array, "time q"], s: int) -> Float[Array, "rows rows"]:
+    r"""G = H H^T of the 2s-block-row Hankel matrix of ``w``, rows ordered (block, channel).
+
+    Row ``i * q + c`` of H is channel c of w at time j + i (column j). Needs T >= 2s.
+    Compiled once per length bucket (:func:`bucket_length`).
+    """
+    wp, T = _pad_to_bucket(w)
+    return _gram_kernel(jnp.asarray(wp, jnp.float64), T, s)
+
+
+def hankel_r_factor(w: Float[Array, "time q"], s: int, perm: tuple[int, ...]) -> Float[Array, "rows rows"]:
     r"""Upper-triangular R with H_perm^T = Q R, by QR over chunks of Hankel columns (TSQR).
 
     ``perm`` reorders the Hankel rows (a static tuple of 2sq row indices). Then
     H_perm H_perm^T = R^T R, so L = R^T is the lower factor of the permuted Gram.
+    Compiled once per length bucket (:func:`bucket_length`).
     """
-    TRACE_COUNT["qr"] += 1
-    T, q = w.shape
-    perm = np.asarray(perm)
-    width = 2 * s * q
-    ncols = T - 2 * s + 1
-    L = int(max(width, min(4 * width, -(-ncols // 8) * 8)))
-    nchunks = -(-ncols // L)
-    wpad = jnp.concatenate([w, jnp.zeros((nchunks * L + 2 * s, q), w.dtype)], axis=0)
-    blk, ch = perm // q, perm % q
-
-    def body(c, R):
-        j = c * L + jnp.arange(L)
-        cols = wpad[j[:, None] + blk[None, :], ch[None, :]]  # (L, width): columns of H^T
-        cols = jnp.where((j < ncols)[:, None], cols, 0.0)
-        return jnp.linalg.qr(jnp.concatenate([R, cols], axis=0), mode="r")
-
-    return jax.lax.fori_loop(0, nchunks, body, jnp.zeros((width, width), w.dtype))
+    wp, T = _pad_to_bucket(w)
+    width = 2 * s * w.shape[1]
+    return _r_kernel(jnp.zeros((width, width), jnp.float64), jnp.asarray(wp, jnp.float64), T, s, perm)

@@ -33,9 +33,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._hankel import TRACE_COUNT, hankel_gram, hankel_r_factor
+from ._hankel import TRACE_COUNT, bucket_length, hankel_gram_padded, hankel_r_update, pad_rows
 from ._statespace import StateSpace
-from ._x0 import estimate_x0
+from ._x0 import x0_masked
 
 _HIGHEST = jax.lax.Precision.HIGHEST
 
@@ -135,13 +135,16 @@ def _scaled_data(u, y, su, sy, check: bool):
 
 
 @eqx.filter_jit
-def _experiment_gram(u, y, su, sy, s: int, check: bool):
-    return hankel_gram(_scaled_data(u, y, su, sy, check), s)
+def _experiment_gram(G, u, y, length, su, sy, s: int, check: bool):
+    # G + this experiment's Gram (eq. 12-15); u, y zero-padded to a length bucket,
+    # ``length`` traced: one compile per bucket, not per record length.
+    return G + hankel_gram_padded(_scaled_data(u, y, su, sy, check), length, s)
 
 
 @eqx.filter_jit
-def _experiment_r(u, y, su, sy, s: int, perm: tuple[int, ...]):
-    return hankel_r_factor(_scaled_data(u, y, su, sy, False), s, perm)
+def _experiment_r(R, u, y, length, su, sy, s: int, perm: tuple[int, ...]):
+    # The TSQR factor R folded with this experiment's Hankel columns (one bucket compile).
+    return hankel_r_update(R, _scaled_data(u, y, su, sy, False), length, s, perm)
 
 
 def _row_perm(s: int, m: int, p: int) -> tuple[int, ...]:
@@ -165,14 +168,18 @@ def _cholesky(G, perm: tuple[int, ...]):
     return jnp.where(jnp.isfinite(L), L, 0.0), ok
 
 
+def _qr_factor(padded, su, sy, s, perm, m, p):
+    width = len(perm)
+    R = np.zeros((width, width))
+    for uk, yk, Tk in padded:
+        R = _experiment_r(R, uk, yk, Tk, su, sy, s, perm)
+    return _qr_subspace(R, s, m, p)
+
+
 @eqx.filter_jit
-def _combine_r(Rs):
-    R = Rs[0] if len(Rs) == 1 else jnp.linalg.qr(jnp.concatenate(Rs, axis=0), mode="r")
-    return R.T
-
-
-def _qr_factor(us, ys, su, sy, s, perm):
-    return _combine_r([_experiment_r(uk, yk, su, sy, s, perm) for uk, yk in zip(us, ys)])
+def _qr_subspace(R, s: int, m: int, p: int):
+    L = R.T
+    return (L, *_subspace(L, s, m, p))
 
 
 @eqx.filter_jit
@@ -183,25 +190,32 @@ def _factor_svd(G, s: int, m: int, p: int):
     return L, ok, Uo, S
 
 
-def _x0_all(model, us, ys, x0_len: tuple[int, ...]):
-    # eq. 16 on the first x0_len[k] samples of experiment k
-    return jnp.stack([estimate_x0(model, uk[:T], yk[:T]) for uk, yk, T in zip(us, ys, x0_len)])
+@eqx.filter_jit
+def _x0_kernel(model, u, y, length):
+    TRACE_COUNT["x0"] = TRACE_COUNT.get("x0", 0) + 1
+    # eq. 16 on the first ``length`` samples of bucket-padded u, y (one compile per bucket)
+    return x0_masked(model, u, y, length)
+
+
+def _x0_all(model, x0_data, traced: bool):
+    x0 = [_x0_kernel(model, uk, yk, Tk) for uk, yk, Tk in x0_data]
+    return jnp.stack(x0) if traced else jnp.asarray(np.stack([np.asarray(v) for v in x0]))
 
 
 @eqx.filter_jit
-def _finish(L, Uo, S, su, sy, us, ys, n: int, s: int, m: int, p: int, feedthrough: bool, x0_len):
+def _finish(Uo, S, n: int, p: int):
     TRACE_COUNT["finish"] = TRACE_COUNT.get("finish", 0) + 1
     gamma, A, C = _shift_a(Uo, S, n, p)
-    B, D = _bd(L, Uo, A, C, s, m, p, feedthrough)
-    model = _unscale(A, B, C, D, su, sy)
-    return model, _x0_all(model, us, ys, x0_len), gamma
+    return (gamma[:-p], gamma[p:]), A, C  # the shift-equation pair (eq. 10)
 
 
 @eqx.filter_jit
-def _finish_with_a(L, Uo, A, C, su, sy, us, ys, s: int, m: int, p: int, feedthrough: bool, x0_len):
+def _model(L, Uo, A, C, su, sy, s: int, m: int, p: int, feedthrough: bool):
+    # B, D for a given A, C (eq. 11) and the caller's units; one compile serves both the
+    # shift-equation A and the stable one (same shapes).
+    TRACE_COUNT["model"] = TRACE_COUNT.get("model", 0) + 1
     B, D = _bd(L, Uo, A, C, s, m, p, feedthrough)
-    model = _unscale(A, B, C, D, su, sy)
-    return model, _x0_all(model, us, ys, x0_len)
+    return _unscale(A, B, C, D, su, sy)
 
 
 @eqx.filter_jit
@@ -378,8 +392,11 @@ def po_moesp(
         )
 
     # Channel scaling (one RMS per channel over all experiments) and the host NaN check.
-    stats = [_stats(uk, yk) for uk, yk in zip(us, ys)]
-    if not traced:
+    if traced:
+        stats = [_stats(uk, yk) for uk, yk in zip(us, ys)]
+    else:  # host numpy: no per-length compile for these one-pass reductions
+        us, ys = [np.asarray(uk) for uk in us], [np.asarray(yk) for yk in ys]
+        stats = [(np.isfinite(uk).all(), np.isfinite(yk).all(), (uk * uk).sum(0), (yk * yk).sum(0)) for uk, yk in zip(us, ys)]
         for k, (fu, fy, _, _) in enumerate(stats):
             where = f" (experiment {k})" if K > 1 else ""
             if not bool(fu):
@@ -397,18 +414,27 @@ def po_moesp(
         su, sy = xp.ones(m), xp.ones(p)
     su, sy = jnp.asarray(su, jnp.float64), jnp.asarray(sy, jnp.float64)
 
+    # Every kernel that sees the samples takes them zero-padded to a length bucket with
+    # the true length traced, so experiments (and calls) of similar lengths share compiles.
+    def padded(rows):
+        return [
+            (pad_rows(uk, b), pad_rows(yk, b), jnp.asarray(T, jnp.int32))
+            for uk, yk, T, b in zip(us, ys, rows, (bucket_length(T) for T in rows))
+        ]
+
+    data = padded(lengths)
+
     # Steps 1-2: Gram of all experiments (they add), its triangular factor.
-    G = _experiment_gram(us[0], ys[0], su, sy, s, traced)
-    for uk, yk in zip(us[1:], ys[1:]):
-        G = G + _experiment_gram(uk, yk, su, sy, s, traced)
+    width = 2 * s * q
+    G = np.zeros((width, width))  # a host constant: no eager kernel to compile
+    for uk, yk, Tk in data:
+        G = _experiment_gram(G, uk, yk, Tk, su, sy, s, traced)
     perm = _row_perm(s, m, p)
     L, ok, Uo, S = _factor_svd(G, s, m, p)
     if traced:
-        L = jax.lax.cond(ok, lambda: L, lambda: _qr_factor(us, ys, su, sy, s, perm))
-        Uo, S = _subspace(L, s, m, p)
+        L, Uo, S = jax.lax.cond(ok, lambda: (L, Uo, S), lambda: _qr_factor(data, su, sy, s, perm, m, p))
     elif not bool(ok):
-        L = _qr_factor(us, ys, su, sy, s, perm)
-        Uo, S = _subspace(L, s, m, p)
+        L, Uo, S = _qr_factor(data, su, sy, s, perm, m, p)
 
     # Step 3: extended observability matrix, order, A and C.
     if order is None:
@@ -418,19 +444,23 @@ def po_moesp(
     n = order
     if x0_samples is not None and (isinstance(x0_samples, bool) or int(x0_samples) < 1):
         raise ValueError(f"po_moesp: x0_samples must be a positive integer or None, got {x0_samples!r}")
-    x0_len = tuple(T if x0_samples is None else min(T, int(x0_samples)) for T in lengths)
+    x0_len = [T if x0_samples is None else min(T, int(x0_samples)) for T in lengths]
+    x0_data = padded(x0_len)
     # Steps 3-5: A, C by the shift equation, B, D from the factor, in the caller's
-    # units; x0 per experiment (eq. 16).
-    model, x0, gamma = _finish(L, Uo, S, su, sy, us, ys, n, s, m, p, bool(feedthrough), x0_len)
+    # units; x0 per experiment (eq. 16) on its first x0_len[k] samples.
+    shift, A, C = _finish(Uo, S, n, p)
+    model = _model(L, Uo, A, C, su, sy, s, m, p, bool(feedthrough))
+    x0 = _x0_all(model, x0_data, traced)
 
     if stable:
         from ._stability import stable_lstsq  # lazy: the stability module is optional here
 
         radius = model.spectral_radius()
         if traced or float(radius) > max_radius:
-            A = stable_lstsq(gamma[:-p], gamma[p:], max_radius).A
+            A = stable_lstsq(*shift, max_radius).A
             if traced:
                 A = jnp.where(radius > max_radius, A, model.A)
-            model, x0 = _finish_with_a(L, Uo, A, gamma[:p], su, sy, us, ys, s, m, p, bool(feedthrough), x0_len)
+            model = _model(L, Uo, A, C, su, sy, s, m, p, bool(feedthrough))
+            x0 = _x0_all(model, x0_data, traced)
 
     return PoMoespResult(model=model, x0=x0, singular_values=S, order=n, horizon=s)

@@ -3,11 +3,60 @@
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, Float, Int
 
 from ._statespace import StateSpace
 
 _HIGHEST = jax.lax.Precision.HIGHEST
+
+
+def _check(model, u, y):
+    if y.ndim != 2 or y.shape[1] != model.noutputs:
+        raise ValueError(f"estimate_x0: y must have shape (time, {model.noutputs}), got {y.shape}")
+    if u.ndim != 2 or u.shape != (y.shape[0], model.ninputs):
+        raise ValueError(
+            f"estimate_x0: u must have shape ({y.shape[0]}, {model.ninputs}) (same length as y), got {u.shape}"
+        )
+
+
+def x0_masked(
+    model: StateSpace,
+    u: Float[Array, "padded inputs"],
+    y: Float[Array, "padded outputs"],
+    length: Int[Array, ""] | None = None,
+) -> Float[Array, " states"]:
+    """eq. 16 on the first ``length`` samples (traced) of zero-padded u, y; traceable.
+
+    Rows t >= length of Gamma_T and of the free response are zeroed, so they add nothing
+    to the least squares, and the SVD cut-off is that of the true (length * p, n) problem:
+    the same x0 as :func:`estimate_x0` on ``u[:length], y[:length]``, one compile for all
+    lengths of one padded size.
+    """
+    A, B, C, D = (jnp.asarray(M, jnp.float64) for M in (model.A, model.B, model.C, model.D))
+    n = A.shape[0]
+    Tp, p = y.shape
+    if n == 0:
+        return jnp.zeros((0,), jnp.float64)
+
+    # One scan for both the zero-state response and the rows C A^t of Gamma_T.
+    def step(carry, u_t):
+        x, CAk = carry
+        y_t = jnp.dot(C, x, precision=_HIGHEST) + jnp.dot(D, u_t, precision=_HIGHEST)
+        x_next = jnp.dot(A, x, precision=_HIGHEST) + jnp.dot(B, u_t, precision=_HIGHEST)
+        return (x_next, jnp.dot(CAk, A, precision=_HIGHEST)), (y_t, CAk)
+
+    _, (forced, gamma) = jax.lax.scan(step, (jnp.zeros(n, jnp.float64), C), u)  # gamma[t] = C A^t
+    free = y - forced
+    if length is None:
+        x0, *_ = jnp.linalg.lstsq(gamma.reshape(-1, n), free.reshape(-1))
+        return x0
+    keep = jnp.arange(Tp, dtype=length.dtype) < length
+    gamma = jnp.where(keep[:, None, None], gamma, 0.0)
+    free = jnp.where(keep[:, None], free, 0.0)
+    # jnp.linalg.lstsq's default cut-off, eps * max(rows, n), for the true row count
+    rcond = jnp.finfo(jnp.float64).eps * jnp.maximum(length * p, n).astype(jnp.float64)
+    x0, *_ = jnp.linalg.lstsq(gamma.reshape(-1, n), free.reshape(-1), rcond=rcond)
+    return x0
 
 
 @eqx.filter_jit
@@ -39,25 +88,5 @@ def estimate_x0(
     """
     u = jnp.asarray(u, jnp.float64)
     y = jnp.asarray(y, jnp.float64)
-    if y.ndim != 2 or y.shape[1] != model.noutputs:
-        raise ValueError(f"estimate_x0: y must have shape (time, {model.noutputs}), got {y.shape}")
-    if u.ndim != 2 or u.shape != (y.shape[0], model.ninputs):
-        raise ValueError(
-            f"estimate_x0: u must have shape ({y.shape[0]}, {model.ninputs}) (same length as y), got {u.shape}"
-        )
-    A, B, C, D = (jnp.asarray(M, jnp.float64) for M in (model.A, model.B, model.C, model.D))
-    n = A.shape[0]
-    if n == 0:
-        return jnp.zeros((0,), jnp.float64)
-
-    # One scan for both the zero-state response and the rows C A^t of Gamma_T.
-    def step(carry, u_t):
-        x, CAk = carry
-        y_t = jnp.dot(C, x, precision=_HIGHEST) + jnp.dot(D, u_t, precision=_HIGHEST)
-        x_next = jnp.dot(A, x, precision=_HIGHEST) + jnp.dot(B, u_t, precision=_HIGHEST)
-        return (x_next, jnp.dot(CAk, A, precision=_HIGHEST)), (y_t, CAk)
-
-    _, (forced, gamma) = jax.lax.scan(step, (jnp.zeros(n, jnp.float64), C), u)  # gamma[t] = C A^t
-    free = y - forced
-    x0, *_ = jnp.linalg.lstsq(gamma.reshape(-1, n), free.reshape(-1))
-    return x0
+    _check(model, u, y)
+    return x0_masked(model, u, y)

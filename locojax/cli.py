@@ -249,7 +249,8 @@ def _synthesize_to_files(model, spec: str, speed, fps: float, out: str, gif: str
 
     segments = parse_path_spec(spec)
     height, speed = _model_height_speed(model, speed)
-    path = path_from_segments(segments, speed=speed, fps=fps, height=height)
+    # the model steps at its own rate; the output is resampled to --fps afterwards
+    path = path_from_segments(segments, speed=speed, fps=model.fps, height=height)
     motion = loco.synthesize(model, path, fps=fps)
     with atomic_path(out) as tmp_bvh:
         write_bvh(tmp_bvh, motion)
@@ -258,7 +259,7 @@ def _synthesize_to_files(model, spec: str, speed, fps: float, out: str, gif: str
 
             with atomic_path(gif) as tmp_gif:
                 animate_motion(motion, path=path, out=tmp_gif)
-    return {"frames": int(path.shape[0]), "seconds": path.shape[0] / fps, "speed": speed}
+    return {"frames": int(motion.n_frames), "seconds": motion.n_frames / fps, "speed": speed}
 
 
 # --------------------------------------------------------------------------- commands

@@ -1,7 +1,11 @@
 import os
 import pathlib
 
-import jax
+# OpenBLAS threads fight XLA's on a small machine: LAPACK calls (Cholesky, QR, SVD) ran up
+# to ~300x slower under load with the default thread count. Set before numpy loads.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import jax  # noqa: E402
 import pytest
 
 jax.config.update("jax_enable_x64", True)
@@ -27,3 +31,15 @@ def cmu_dir() -> pathlib.Path:
             pytest.fail(msg + " (CI=true: the data must be present)")
         pytest.skip(msg)
     return path
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_code():
+    """Drop JAX's compiled executables after each test module.
+
+    Every XLA CPU executable holds memory mappings; a long test process that compiles
+    thousands of shapes can exhaust the kernel's map limit (LLVM then fails with
+    "Unable to allocate section memory"). Modules rarely share shapes, so little is lost.
+    """
+    yield
+    jax.clear_caches()

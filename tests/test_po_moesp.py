@@ -256,6 +256,38 @@ def test_no_retrace_on_repeated_calls():
     )
 
 
+def test_lengths_in_one_bucket_share_one_trace():
+    """Records of different lengths in one bucket reuse every kernel (no retrace) and stay exact."""
+    assert _hankel.bucket_length(300) == _hankel.bucket_length(410) >= 410
+    rng = np.random.default_rng(8)
+    true = random_system(rng, 3, 1, 2)
+    w = rng.standard_normal((410, 3))
+    _hankel.hankel_gram(jnp.asarray(w[:300]), 4)
+    before = dict(_hankel.TRACE_COUNT)
+    for T in (300, 371, 410):  # the Gram read at the true end of each zero-padded record
+        cols = T - 8 + 1
+        H = np.concatenate([w[i : i + cols].T for i in range(8)], axis=0)
+        G = np.asarray(_hankel.hankel_gram(jnp.asarray(w[:T]), 4))
+        np.testing.assert_allclose(G, H @ H.T, rtol=1e-12, atol=1e-12 * np.abs(H @ H.T).max())
+    assert _hankel.TRACE_COUNT == before
+
+    # Noise-free multi-experiment data (the QR fallback runs), then other lengths in the
+    # same bucket: nothing retraces, and the system is still recovered exactly.
+    def data(lengths):
+        us = [rng.standard_normal((T, 1)) for T in lengths]
+        return us, [simulate_np(true, u, rng.standard_normal(3)) for u in us]
+
+    po_moesp(*data([300, 350]), order=3, horizon=5, x0_samples=None)
+    before = dict(_hankel.TRACE_COUNT)
+    assert before["qr"] >= 1
+    us, ys = data([333, 401])
+    res = po_moesp(us, ys, order=3, horizon=5, x0_samples=None)
+    assert _hankel.TRACE_COUNT == before
+    assert eig_distance(res.model.A, true.A) < 1e-8
+    for u, y, x0 in zip(us, ys, res.x0):
+        assert np.abs(simulate_np(res.model, u, np.asarray(x0)) - y).max() / np.abs(y).max() < 1e-8
+
+
 def test_nan_under_jit_raises_runtime_error():
     rng = np.random.default_rng(4)
     u, y = _noisy_data(rng, random_system(rng, 2, 1, 1), 200, 0.1)

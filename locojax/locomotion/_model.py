@@ -53,6 +53,9 @@ from ..io import Motion, Skeleton
 from ._paths import gait_phase, heading_from_path, phase_features, split_path
 
 FORMAT_VERSION = 1
+# BVH files print the frame time with ~7 digits (0.0083333 for 120 Hz): frame times that
+# agree to 1e-4 are the same rate.
+_FRAME_TIME_RTOL = 1e-4
 _MAGIC = b"LOCOJAX-LOCOMOTION-MODEL\n"
 CHAIN_NAMES = ("S1", "S2", "S3", "S4", "S5")
 
@@ -122,7 +125,7 @@ PRESETS = {
         name="paper",
         pelvis_frame="absolute",
         orders=(10, 10, 15, 15, 10, 10, 10),
-        horizons=(20, 20, 30, 30, 20, 20, 20),
+        horizons=(20, 20, 20, 20, 20, 20, 20),
         phase_inputs=(False,) * 5,
     ),
     # Heading-relative pelvis and velocity inputs; orders and horizons chosen by
@@ -152,14 +155,14 @@ class Block(eqx.Module):
     x0: Float[Array, " states"]
 
     def normalise(self, u):
-        return (u - self.u_mean) / self.u_scale
+        return (u - self.u_mean[None, :]) / self.u_scale[None, :]
 
     def run(self, u: Float[Array, "time inputs"], x0=None) -> Float[Array, "time outputs"]:
-        return self.y_mean + simulate(self.model, self.normalise(u), self.x0 if x0 is None else x0)
+        return self.y_mean[None, :] + simulate(self.model, self.normalise(u), self.x0 if x0 is None else x0)
 
     def initial_state(self, u, y) -> Float[Array, " states"]:
         """x0 fitted to recorded ``u``, ``y`` (eq. 16)."""
-        return estimate_x0(self.model, self.normalise(u), y - self.y_mean)
+        return estimate_x0(self.model, self.normalise(u), y - self.y_mean[None, :])
 
 
 def _fit_block(us, ys, order, horizon, *, stable, max_radius) -> tuple[Block, list]:
@@ -407,12 +410,12 @@ def _check_trials(motions: Sequence[Motion], spec) -> None:
         raise ValueError("identify_locomotion: give at least one trial")
     ft = motions[0].frame_time
     for k, m in enumerate(motions):
-        if not math.isclose(m.frame_time, ft, rel_tol=1e-6):
+        _check_layout(spec, m.skeleton, f"trial {k}")
+        if not math.isclose(m.frame_time, ft, rel_tol=_FRAME_TIME_RTOL):
             raise ValueError(
                 f"identify_locomotion: trial {k} has frame time {m.frame_time:.6g} s, trial 0 has "
                 f"{ft:.6g} s; resample the trials to one frame rate"
             )
-        _check_layout(spec, m.skeleton, f"trial {k}")
 
 
 def _check_layout(spec, skeleton, what: str) -> None:
@@ -443,9 +446,12 @@ def identify_locomotion(
             training trials (``locojax.refine``), keeping the stability bound.
         progress: called with a short message before each stage (the CLI shows it).
     """
-    preset = PRESETS[preset] if isinstance(preset, str) else preset
-    if isinstance(preset, str) or preset is None:
-        raise ValueError(f"preset must be one of {sorted(PRESETS)} or a Preset")
+    if isinstance(preset, str):
+        if preset not in PRESETS:
+            raise ValueError(f"identify_locomotion: unknown preset {preset!r}; use one of {sorted(PRESETS)} or a Preset")
+        preset = PRESETS[preset]
+    elif not isinstance(preset, Preset):
+        raise ValueError(f"identify_locomotion: preset must be a name in {sorted(PRESETS)} or a Preset, got {preset!r}")
     spec = _chains.detect_chain_spec(motions[0].skeleton) if spec is None and motions else spec
     _check_trials(motions, spec)
     say = progress or (lambda msg: None)
@@ -503,11 +509,29 @@ def identify_locomotion(
         oscillation=osc,
         pelvis_height=jnp.asarray(np.mean([t.full[:, 1].mean() for t in trials])),
         walking_speed=jnp.asarray(float(np.mean(speeds))),
-        skeleton=motions[0].skeleton,
+        skeleton=_writable_skeleton(motions[0].skeleton),
         spec=spec,
         preset=preset,
         frame_time=motions[0].frame_time,
     )
+
+
+def _writable_skeleton(sk: Skeleton) -> Skeleton:
+    """``sk`` with three rotation channels on every joint (and positions on the root).
+
+    ASF bones without DOFs (e.g. lhipjoint) come in with no channels; BVH readers differ
+    in how they take ``CHANNELS 0``, so synthesised walks are written with a full set.
+    """
+    rot = ("Zrotation", "Yrotation", "Xrotation")
+    pos = ("Xposition", "Yposition", "Zposition")
+    channels = []
+    for j, ch in enumerate(sk.channels):
+        r = tuple(c for c in ch if c.endswith("rotation"))
+        p = tuple(c for c in ch if c.endswith("position"))
+        if j == 0 and len(p) != 3:
+            p = pos
+        channels.append(p + (r if len(r) == 3 else rot))
+    return sk.replace(channels=tuple(channels))
 
 
 def _neck_columns(spec) -> tuple[int, int]:
@@ -533,7 +557,7 @@ def _refine_blocks(blocks, chain_inputs, trials, x0s, max_radius, say):
 
 def _affine(block: Block):
     """B, D of ``block`` acting on physical input w = [u; 1] (normalisation folded in)."""
-    inv = 1.0 / block.u_scale
+    inv = 1.0 / block.u_scale[None, :]
     B = block.model.B * inv
     D = block.model.D * inv
     return (
@@ -607,7 +631,7 @@ def chain_cascade(model_chains: tuple["Block", ...], neck: tuple[int, int], pres
             fx.append(jnp.zeros((h2, trunk.model.nstates)))
             fw.append(jnp.eye(h2, width + 1, 3))
         F_x, F_w = jnp.concatenate(fx, axis=0), jnp.concatenate(fw, axis=0)
-        e_const = jnp.eye(1, width + 1, width)[0]
+        e_const = jnp.eye(1, width + 1, width)
         A = A.at[xs, t3].set(Bk[:, :-1] @ F_x)
         C = C.at[ys, t3].set(Dk[:, :-1] @ F_x)
         B = B.at[xs].set(Bk[:, :-1] @ F_w + Bk[:, -1:] * e_const)
@@ -717,24 +741,33 @@ def _to_motion(model, full, pelvis_R, outs, fps) -> Motion:
     return _chains.chains_to_motion(data, model.spec, model.skeleton)
 
 
-def synthesize_batch(model: LocomotionModel, paths: Float[Array, "batch time 3"], *, dtype=jnp.float32):
+def synthesize_batch(
+    model: LocomotionModel, paths: Float[Array, "batch time 3"], *, dtype=jnp.float32, chunk: int | None = None
+):
     """Many characters at once: artificial paths (batch, time, 3) -> joint Euler angles.
 
     One jit-compiled, vmapped call rolls out the oscillator, PS and the five chains for
     every path and converts every chain joint's exp-map to Euler angles in its BVH
     channel order. Runs in ``dtype`` (float32 by default: synthesis needs no float64).
+    ``chunk`` (paths per chunk, default: the whole batch) bounds peak memory: inside the
+    same jitted call the batch is processed ``chunk`` paths at a time (``lax.map`` over
+    vmapped chunks), with the same results. Unchunked, the per-frame intermediates take
+    about 4 MiB per float32 path of 1200 frames (measured: +1 GiB RSS for 256 paths), so
+    use e.g. ``chunk=256`` for thousands of paths.
     Returns ``(full_paths (B, T, 3), pelvis_euler (B, T, 3), chain_euler)`` with
     ``chain_euler`` a tuple of five (B, T, joints, 3) arrays, in degrees.
     """
     paths = jnp.asarray(paths)
     if paths.ndim != 3 or paths.shape[2] != 3:
         raise ValueError(f"paths must have shape (batch, time, 3), got {paths.shape}")
+    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
+        raise ValueError(f"chunk must be a positive int (paths per chunk) or None, got {chunk!r}")
     cast = jax.tree_util.tree_map(lambda a: a.astype(dtype) if eqx.is_inexact_array(a) else a, model)
-    return _batch_jit(cast, paths.astype(dtype))
+    return _batch_jit(cast, paths.astype(dtype), chunk)
 
 
 @eqx.filter_jit
-def _batch_jit(model, paths):
+def _batch_jit(model, paths, chunk=None):
     orders = _euler_orders(model)
 
     def one(main):
@@ -749,7 +782,11 @@ def _batch_jit(model, paths):
         )
         return full, pelvis, chains
 
-    return jax.vmap(one)(paths)
+    if chunk is None or chunk >= paths.shape[0]:
+        return jax.vmap(one)(paths)
+    # lax.map vmaps `one` over `chunk` paths at a time (and the remainder once), so only
+    # one chunk's intermediates are live; the stacked outputs are the same arrays.
+    return jax.lax.map(one, paths, batch_size=chunk)
 
 
 def _euler_orders(model) -> tuple:
@@ -799,12 +836,12 @@ def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: 
         raise ValueError("evaluate: give at least one trial")
     rows = []
     for k, motion in enumerate(motions):
-        if not math.isclose(motion.frame_time, model.frame_time, rel_tol=1e-6):
+        _check_layout(model.spec, motion.skeleton, f"evaluate: trial {k}")
+        if not math.isclose(motion.frame_time, model.frame_time, rel_tol=_FRAME_TIME_RTOL):
             raise ValueError(
                 f"evaluate: trial {k} has frame time {motion.frame_time:.6g} s but the model was identified at "
                 f"{model.frame_time:.6g} s; resample the trial"
             )
-        _check_layout(model.spec, motion.skeleton, f"evaluate: trial {k}")
         t = _trial(motion, model.spec)
         n_fit = int(round(fit_seconds * t.fps))
         if t.main.shape[0] < n_fit + 10:

@@ -1,0 +1,412 @@
+"""The locomotion model (issue 5): cascade, persistence, synthesis, identification, bad input.
+
+Independent references: the five chain blocks simulated one by one (``Block.run``) for
+the block-matrix cascade, numpy eigenvalues for its spectral radius, the BVH text parsed
+by hand and by ``pybvh`` for the written file, ``distances_to_path`` geometry for the root
+path, and a mean-predictor baseline computed here with numpy for the VAF.
+
+Cost: the pretrained model is used wherever identification is not under test; one
+session-scoped identification (heading preset, 3 subject-07 trials) serves the rest.
+"""
+
+import contextlib
+import json
+import math
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import locojax.locomotion as loco
+from locojax import chains as lchains
+from locojax.io import Motion, read_amc, read_bvh, write_bvh
+from locojax.locomotion._model import CHAIN_NAMES, Block
+
+PATH_SPEC = "line 3; arc 1.5 90; line 2"
+TRAIN = ("07_01", "07_02", "07_03")
+HELD_OUT = "07_06"
+
+
+@pytest.fixture(scope="module")
+def pretrained():
+    return loco.load_pretrained()
+
+
+@pytest.fixture(scope="module")
+def walk_path(pretrained):
+    return loco.path_from_spec(
+        PATH_SPEC, speed=float(pretrained.walking_speed), fps=pretrained.fps, height=float(pretrained.pelvis_height)
+    )
+
+
+@pytest.fixture(scope="module")
+def walk(pretrained, walk_path):
+    return loco.synthesize(pretrained, walk_path)
+
+
+@pytest.fixture(scope="session")
+def amc07(cmu_dir):
+    d = cmu_dir / "07"
+    return {t: read_amc(d / f"{t}.amc", d / "07.asf") for t in TRAIN + (HELD_OUT,)}
+
+
+@pytest.fixture(scope="session")
+def identified(amc07):
+    """The one identification of the session (heading preset, 3 trials)."""
+    return loco.identify_locomotion([amc07[t] for t in TRAIN], preset="heading")
+
+
+def _metres(motion):
+    return np.asarray(motion.root_positions) * motion.skeleton.metres_per_unit
+
+
+def _parse_bvh(path):
+    """Independent minimal BVH reader: (frames, frame_time, root xyz per frame, n_channels)."""
+    lines = path.read_text().splitlines()
+    i = lines.index("MOTION")
+    n_channels = sum(int(ln.split()[1]) for ln in lines[:i] if ln.strip().startswith("CHANNELS"))
+    root_ch = next(ln.split()[2:] for ln in lines[:i] if ln.strip().startswith("CHANNELS"))
+    frames = int(lines[i + 1].split(":")[1])
+    frame_time = float(lines[i + 2].split(":")[1])
+    data = np.array([[float(x) for x in ln.split()] for ln in lines[i + 3 :] if ln.strip()])
+    cols = [root_ch.index(a + "position") for a in "XYZ"]
+    return frames, frame_time, data[:, cols], n_channels, data
+
+
+# ----------------------------------------------------------------------------- cascade
+
+
+def _separately(model_chains, neck, preset, w, x0s):
+    """Reference: S1..S3 on their columns of w, the arms on [trunk lower neck; phase]."""
+    outs = []
+    for k in range(3):
+        cols = list(loco._model._chain_columns(preset, k))
+        outs.append(model_chains[k].run(w[:, cols], x0s[k]))
+    neck_out = outs[2][:, neck[0] : neck[1]]
+    h2 = 2 * preset.harmonics
+    for k in (3, 4):
+        parts = []
+        if preset.pelvis_inputs[k]:
+            parts.append(neck_out)
+        if preset.phase_inputs[k]:
+            parts.append(w[:, 3 : 3 + h2])
+        outs.append(model_chains[k].run(jnp.concatenate(parts, axis=1), x0s[k]))
+    return outs
+
+
+def _random_block(rng, n, m, p, rho):
+    A = rng.standard_normal((n, n))
+    A *= rho / np.max(np.abs(np.linalg.eigvals(A)))
+    mats = [A, rng.standard_normal((n, m)), rng.standard_normal((p, n)), rng.standard_normal((p, m))]
+    from locojax import StateSpace
+
+    return Block(
+        StateSpace(*(jnp.asarray(x) for x in mats)),
+        jnp.asarray(rng.standard_normal(m)),
+        jnp.asarray(rng.uniform(0.5, 2.0, m)),
+        jnp.asarray(rng.standard_normal(p)),
+        jnp.asarray(rng.standard_normal(n)),
+    )
+
+
+def _cascade_case(request, pretrained):
+    if request == "pretrained":
+        return pretrained.chains, pretrained.neck_columns, pretrained.preset
+    # the paper's structure with random blocks: S1..S3 on the pelvis exp-map (3), arms on the neck (3)
+    rng = np.random.default_rng(0)
+    preset = loco.PRESETS["paper"]
+    # one shape for all five (n=4, m=3, p=12): one compilation of simulate serves them all
+    radii = [0.5, 0.9, 0.7, 0.95, 0.3]
+    blocks = tuple(_random_block(rng, 4, 3, 12, r) for r in radii)
+    return blocks, (9, 12), preset
+
+
+@pytest.mark.parametrize("case", ["pretrained", "random_paper"])
+def test_chain_cascade_equals_blocks_simulated_separately(case, pretrained):
+    blocks, neck, preset = _cascade_case(case, pretrained)
+    width = 3 + 2 * preset.harmonics if preset.pelvis_frame == "heading" else 3
+    rng = np.random.default_rng(1)
+    T = 200
+    w = jnp.asarray(rng.standard_normal((T, width)))
+    x0s = [jnp.asarray(rng.standard_normal(b.model.nstates)) for b in blocks]
+    ref = _separately(blocks, neck, preset, w, x0s)
+
+    cascade = loco.chain_cascade(blocks, neck, preset, width)
+    from locojax import simulate
+
+    y = simulate(cascade, jnp.concatenate([w, jnp.ones((T, 1))], axis=1), jnp.concatenate(x0s))
+    p = np.cumsum([0] + [b.model.noutputs for b in blocks])
+    assert y.shape == (T, p[-1])
+    for k in range(5):
+        np.testing.assert_allclose(y[:, p[k] : p[k + 1]], ref[k], rtol=1e-9, atol=1e-9, err_msg=CHAIN_NAMES[k])
+
+    rho = np.max(np.abs(np.linalg.eigvals(np.asarray(cascade.A))))
+    rho_blocks = max(np.max(np.abs(np.linalg.eigvals(np.asarray(b.model.A)))) for b in blocks)
+    assert rho == pytest.approx(rho_blocks, rel=1e-9)
+
+
+# ----------------------------------------------------------------------------- persistence
+
+
+def test_save_load_round_trip_reproduces_synthesis(tmp_path, pretrained, walk_path, walk):
+    f = tmp_path / "m.model"
+    pretrained.save(f)
+    again = loco.LocomotionModel.load(f)
+    assert again.preset == pretrained.preset and again.spec == pretrained.spec
+    assert again.frame_time == pretrained.frame_time
+    assert again.skeleton.names == pretrained.skeleton.names
+    np.testing.assert_array_equal(again.skeleton.offsets, pretrained.skeleton.offsets)
+    m2 = loco.synthesize(again, walk_path)
+    np.testing.assert_array_equal(m2.rotations, walk.rotations)
+    np.testing.assert_array_equal(m2.translations, walk.translations)
+    assert list(tmp_path.iterdir()) == [f]  # atomic write: no temporary left
+
+
+def _bad_files(tmp_path, cmu_dir):
+    good = tmp_path / "good.model"
+    loco.load_pretrained().save(good)
+    raw = good.read_bytes()
+    magic, header, rest = raw.split(b"\n", 2)
+    future = json.loads(header)
+    future["format_version"] = 99
+    cases = {
+        "random": (np.random.default_rng(0).bytes(4096), "not a locojax locomotion model"),
+        "bvh": ((cmu_dir / "bvh" / "07_01.bvh").read_bytes(), "not a locojax locomotion model"),
+        "empty": (b"", "not a locojax locomotion model"),
+        "truncated": (raw[: len(raw) // 2], "truncated"),
+        "header_only": (magic + b"\n" + header + b"\n", "truncated"),
+        "bad_header": (magic + b"\n{not json\n" + rest, "corrupt model header"),
+        "future": (magic + b"\n" + json.dumps(future).encode() + b"\n" + rest, "newer than this locojax"),
+    }
+    return cases
+
+
+@pytest.mark.parametrize("name", ["random", "bvh", "empty", "truncated", "header_only", "bad_header", "future"])
+def test_load_rejects_non_model_files(tmp_path, cmu_dir, name):
+    data, words = _bad_files(tmp_path, cmu_dir)[name]
+    f = tmp_path / f"{name}.model"
+    f.write_bytes(data)
+    with pytest.raises(ValueError, match=words) as info:
+        loco.LocomotionModel.load(f)
+    assert str(f) in str(info.value)  # names the file
+    if name == "future":
+        assert "upgrade" in str(info.value)
+
+
+# ----------------------------------------------------------------------------- synthesis
+
+
+def _check_follows(root, path, length):
+    assert np.all(np.isfinite(root))
+    err = loco.path_error(root, path)
+    assert err < 0.05 * length, (err, length)
+    # and it gets to the end: the last root sample is near the path's end, not stuck at the start
+    assert np.linalg.norm(root[-1, [0, 2]] - path[-1, [0, 2]]) < 0.05 * length
+    return err
+
+
+def test_synthesis_follows_the_path(pretrained, walk_path, walk):
+    assert pretrained.is_stable()
+    length = loco.path_length(walk_path)
+    assert length == pytest.approx(3 + 1.5 * math.pi / 2 + 2, rel=0.01)
+    assert walk.n_frames == walk_path.shape[0] and walk.frame_time == pretrained.frame_time
+    assert np.all(np.isfinite(walk.rotations)) and np.all(np.isfinite(walk.translations))
+    root = _metres(walk)
+    _check_follows(root, walk_path, length)
+    # heights: the pelvis sways about the model's pelvis height, the walk is not flat
+    assert abs(root[:, 1].mean() - float(pretrained.pelvis_height)) < 0.05
+    assert np.ptp(walk.rotations[:, pretrained.skeleton.index("lfemur")].reshape(-1, 9), axis=0).max() > 0.2
+
+
+@pytest.mark.parametrize("fps", [None, 30.0])
+def test_written_bvh_has_the_frames_and_time_asked_for(tmp_path, pretrained, walk_path, fps):
+    motion = loco.synthesize(pretrained, walk_path, fps=fps)
+    f = tmp_path / "walk.bvh"
+    write_bvh(f, motion)
+    want_dt = pretrained.frame_time if fps is None else 1 / fps
+    duration = (walk_path.shape[0] - 1) * pretrained.frame_time
+    want_n = walk_path.shape[0] if fps is None else int(math.floor(duration * fps + 1e-9)) + 1
+    frames, dt, root, n_channels, data = _parse_bvh(f)
+    assert frames == want_n == data.shape[0]
+    assert dt == pytest.approx(want_dt, rel=1e-12)
+    assert data.shape[1] == n_channels
+    assert np.all(np.isfinite(data))
+    _check_follows(root * pretrained.skeleton.metres_per_unit, walk_path, loco.path_length(walk_path))
+
+
+def test_written_bvh_opens_in_pybvh(tmp_path, pretrained, walk_path, walk):
+    import pybvh
+
+    f = tmp_path / "walk.bvh"
+    write_bvh(f, walk)
+    ref = pybvh.read_bvh_file(f, world_up="+y")
+    assert ref.frame_count == walk.n_frames
+    assert ref.frame_time == pytest.approx(walk.frame_time)
+    np.testing.assert_allclose(np.asarray(ref.root_pos), walk.root_positions, atol=1e-5)
+
+
+def test_synthesis_under_strict_rank_promotion(pretrained):
+    path = loco.line_path(1.0, fps=pretrained.fps, height=float(pretrained.pelvis_height))
+    with jax.numpy_rank_promotion("raise"):
+        motion = loco.synthesize(pretrained, path)
+    assert np.all(np.isfinite(motion.rotations))
+
+
+def test_real_path_synthesis_paper_example_2(cmu_dir, pretrained):
+    other = read_amc(cmu_dir / "16" / "16_15.amc", cmu_dir / "16" / "16.asf")
+    path = loco.real_path_from_motion(other, target_height=float(pretrained.pelvis_height))
+    assert abs(path[:, 1].mean() - float(pretrained.pelvis_height)) < 1e-9  # rescaled to our pelvis height
+    motion = loco.synthesize(pretrained, path, real=True)
+    assert motion.n_frames == path.shape[0]
+    assert np.all(np.isfinite(motion.rotations))
+    root = _metres(motion)
+    # driven by the real path, the root *is* that path (zig-zag included)
+    np.testing.assert_allclose(root, path, atol=1e-9)
+    _check_follows(root, path, loco.path_length(path))
+    # the character moves its legs: left femur rotation varies over the walk
+    femur = motion.rotations[:, pretrained.skeleton.index("lfemur")].reshape(-1, 9)
+    assert np.ptp(femur, axis=0).max() > 0.2
+
+
+# ----------------------------------------------------------------------------- identification
+
+
+def _vaf(y, yhat):
+    return 100 * (1 - np.sum(np.var(y - yhat, axis=0)) / np.sum(np.var(y, axis=0)))
+
+
+def test_identified_model_is_stable(identified):
+    r = identified.spectral_radii()
+    for k in ("PS",) + CHAIN_NAMES:
+        assert r[k] < 1.0, (k, r[k])
+    # independent check of the reported radii
+    for name, b in zip(CHAIN_NAMES, identified.chains):
+        assert r[name] == pytest.approx(np.max(np.abs(np.linalg.eigvals(np.asarray(b.model.A)))), rel=1e-9)
+    assert identified.is_stable()
+    assert identified.preset.name == "heading" and identified.frame_time == pytest.approx(1 / 120)
+    assert 0.6 < float(identified.walking_speed) < 2.0 and 0.7 < float(identified.pelvis_height) < 1.2
+
+
+def test_evaluate_held_out(identified, amc07):
+    held = amc07[HELD_OUT]
+    res = loco.evaluate(identified, [held])
+    for key in ("mean_vaf", "chains", "stable", "foot_skate", "foot_skate_recorded", "path_error"):
+        assert key in res
+    assert set(res["chains"]) == set(CHAIN_NAMES)
+    values = [res["mean_vaf"], res["foot_skate"], res["foot_skate_recorded"], res["path_error"], *res["chains"].values()]
+    assert all(math.isfinite(v) for v in values)
+    assert res["stable"] is True
+    assert res["mean_vaf"] == pytest.approx(np.mean(list(res["chains"].values())))
+    assert 0 <= res["foot_skate"] <= 1 and 0 <= res["foot_skate_recorded"] <= 1
+    assert 0 <= res["path_error"] < 0.2
+    assert res["mean_vaf"] > 40.0
+    # naive baseline, computed here: each chain predicted by its training mean
+    train = [lchains.motion_to_chains(amc07[t], identified.spec) for t in TRAIN]
+    test = lchains.motion_to_chains(held, identified.spec)
+    n_fit = 60
+    base = []
+    for k in range(5):
+        mean = np.concatenate([np.asarray(d.chains[k]) for d in train]).mean(0)
+        y = np.asarray(test.chains[k])[n_fit:]
+        base.append(_vaf(y, np.broadcast_to(mean, y.shape)))
+    assert max(base) <= 1e-9
+    for k, name in enumerate(CHAIN_NAMES):
+        assert res["chains"][name] > base[k] + 20, (name, res["chains"][name], base[k])
+
+
+def test_identified_model_synthesises_along_a_path(identified):
+    path = loco.path_from_spec(
+        PATH_SPEC, speed=float(identified.walking_speed), fps=identified.fps, height=float(identified.pelvis_height)
+    )
+    motion = loco.synthesize(identified, path)
+    _check_follows(_metres(motion), path, loco.path_length(path))
+
+
+@pytest.mark.skipif(
+    os.environ.get("LOCOJAX_SLOW_TESTS") != "1",
+    reason="a second cold identification (paper preset) costs ~100 s of compilation; set LOCOJAX_SLOW_TESTS=1",
+)
+def test_paper_preset_identifies(amc07, cmu_dir):
+    # horizon 30 needs > 900 Hankel columns: 3 trials are too short, 4 are enough
+    extra = read_amc(cmu_dir / "07" / "07_07.amc", cmu_dir / "07" / "07.asf")
+    model = loco.identify_locomotion([amc07[t] for t in TRAIN] + [extra], preset="paper")
+    assert model.is_stable()
+    assert [b.model.nstates for b in model.chains] == list(loco.PRESETS["paper"].orders[1:6])
+    res = loco.evaluate(model, [amc07[HELD_OUT]])
+    assert math.isfinite(res["mean_vaf"]) and res["mean_vaf"] > 0
+
+
+# ----------------------------------------------------------------------------- bad input
+
+
+def test_bvh_trial_with_other_naming_is_a_layout_error(cmu_dir, pretrained):
+    bvh = read_bvh(cmu_dir / "bvh" / "07_01.bvh")
+    with pytest.raises(ValueError) as info:
+        loco.evaluate(pretrained, [bvh])
+    assert "trial 0" in str(info.value)
+
+
+def test_bvh_trial_with_other_naming_names_the_layout(cmu_dir, pretrained):
+    bvh = read_bvh(cmu_dir / "bvh" / "07_01.bvh")
+    with pytest.raises(ValueError, match="does not fit chain spec 'cmu_asf'"):
+        loco.evaluate(pretrained, [bvh])
+
+
+def test_bvh_frame_time_rounding_is_accepted(amc07):
+    m = amc07[TRAIN[0]]
+    rounded = Motion(m.skeleton, 0.0083333, m.rotations, m.translations)
+    with pytest.raises(ValueError, match="too short|needs more than"):
+        # frame time must pass; the (deliberately) too-short trial is what fails
+        loco.evaluate(loco.load_pretrained(), [rounded.select_frames(slice(0, 20))])
+
+
+def test_synthesize_rejects_bad_paths(pretrained, walk_path):
+    bad = walk_path.copy()
+    bad[10, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        loco.synthesize(pretrained, bad)
+    with pytest.raises(ValueError, match=r"\(time, 3\)"):
+        loco.synthesize(pretrained, walk_path[:, [0, 2]])
+    with pytest.raises(ValueError, match="at least 4"):
+        loco.synthesize(pretrained, walk_path[:2])
+    with pytest.raises(ValueError, match="fps"):
+        loco.synthesize(pretrained, walk_path, fps=-5)
+    with pytest.raises(ValueError, match="batch, time, 3"):
+        loco.synthesize_batch(pretrained, walk_path)
+
+
+def test_evaluate_rejects_short_and_empty(pretrained, amc07):
+    with pytest.raises(ValueError, match="at least one trial"):
+        loco.evaluate(pretrained, [])
+    short = amc07[HELD_OUT].select_frames(slice(0, 65))
+    with pytest.raises(ValueError, match="trial 0 has 65 frames"):
+        loco.evaluate(pretrained, [short])
+
+
+def test_evaluate_rejects_other_frame_time(pretrained, amc07):
+    m = amc07[HELD_OUT]
+    slow = Motion(m.skeleton, 1 / 60, m.rotations, m.translations)
+    with pytest.raises(ValueError, match="frame time"):
+        loco.evaluate(pretrained, [slow])
+
+
+def test_identify_rejects_mixed_frame_times_and_layouts(amc07, cmu_dir):
+    a, b = amc07[TRAIN[0]], amc07[TRAIN[1]]
+    slow = Motion(b.skeleton, 1 / 60, b.rotations, b.translations)
+    with pytest.raises(ValueError, match="trial 1 has frame time"):
+        loco.identify_locomotion([a, slow])
+    with pytest.raises(ValueError, match="at least one trial"):
+        loco.identify_locomotion([])
+    bvh = read_bvh(cmu_dir / "bvh" / "07_01.bvh")
+    bvh = Motion(bvh.skeleton, a.frame_time, bvh.rotations, bvh.translations)
+    with pytest.raises(ValueError, match="trial 1: its skeleton does not fit"):
+        loco.identify_locomotion([a, bvh])
+    with pytest.raises((ValueError, KeyError)):
+        loco.identify_locomotion([a], preset="nonsense")
+
+
+def test_identify_unknown_preset_is_value_error(amc07):
+    with pytest.raises(ValueError, match="preset"):
+        loco.identify_locomotion([amc07[TRAIN[0]]], preset="nonsense")
