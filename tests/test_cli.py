@@ -87,7 +87,8 @@ def _motion_along(path, fps):
 
 @pytest.fixture
 def fake_model(monkeypatch):
-    model = types.SimpleNamespace(pelvis_height=0.9, walking_speed=1.5)
+    # a stand-in stepping at 60 Hz, so that --fps 60 needs no resampling
+    model = types.SimpleNamespace(pelvis_height=0.9, walking_speed=1.5, fps=60.0)
     monkeypatch.setattr(loco, "load_pretrained", lambda: model, raising=False)
     monkeypatch.setattr(loco, "synthesize", lambda m, path, fps: _motion_along(path, fps), raising=False)
     return model
@@ -103,7 +104,9 @@ def test_synthesize_writes_bvh_and_gif(tmp_path, fake_model):
     assert "Frame Time: 0.016666" in text
     n_expected = int((1 + 0.5 * np.pi / 2) / (1.5 / 60)) + 1
     assert f"Frames: {n_expected}" in text
-    assert gif.stat().st_size > 0 and pybvh is not None
+    ref = pybvh.read_bvh_file(out, world_up="+y")
+    assert ref.frame_count == n_expected
+    assert gif.stat().st_size > 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["w.bvh", "w.gif"]
 
 

@@ -31,10 +31,7 @@ def paths(model):
 
 
 def _batch(model, paths, **kw):
-    # Block.normalise broadcasts (T, 0) - (0,) for the input-free oscillator, which the
-    # suite's rank_promotion="raise" rejects; allow it here until that is made explicit.
-    with jax.numpy_rank_promotion("allow"):
-        return jax.tree_util.tree_map(np.asarray, synthesize_batch(model, paths, **kw))
+    return jax.tree_util.tree_map(np.asarray, synthesize_batch(model, paths, **kw))
 
 
 def _matrices(euler, order):
@@ -52,8 +49,7 @@ def test_batch_equals_separate_synthesize(model, paths, batch64):
     sk = model.skeleton
     assert full.shape == (4, T, 3) and pelvis.shape == (4, T, 3)
     for b in range(paths.shape[0]):
-        with jax.numpy_rank_promotion("allow"):
-            motion = synthesize(model, paths[b])
+        motion = synthesize(model, paths[b])
         assert motion.n_frames == T
         # the pelvis is the root's child with identity rotations between: local = world
         np.testing.assert_allclose(

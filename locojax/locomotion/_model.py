@@ -606,10 +606,11 @@ def chain_cascade(model_chains: tuple["Block", ...], neck: tuple[int, int], pres
     ns = [b.model.nstates for b in model_chains]
     ps_ = [b.model.noutputs for b in model_chains]
     so, po = np.cumsum([0] + ns), np.cumsum([0] + ps_)
-    A = jnp.zeros((so[-1], so[-1]))
-    B = jnp.zeros((so[-1], width + 1))
-    C = jnp.zeros((po[-1], so[-1]))
-    D = jnp.zeros((po[-1], width + 1))
+    dt = trunk.model.A.dtype  # float32 in batch synthesis: keep it
+    A = jnp.zeros((so[-1], so[-1]), dt)
+    B = jnp.zeros((so[-1], width + 1), dt)
+    C = jnp.zeros((po[-1], so[-1]), dt)
+    D = jnp.zeros((po[-1], width + 1), dt)
     t3 = slice(so[2], so[3])
     for k, b in enumerate(model_chains):
         xs, ys = slice(so[k], so[k + 1]), slice(po[k], po[k + 1])
@@ -628,10 +629,10 @@ def chain_cascade(model_chains: tuple["Block", ...], neck: tuple[int, int], pres
             fw.append(D3[lo:hi])
         if preset.phase_inputs[k]:
             h2 = 2 * preset.harmonics
-            fx.append(jnp.zeros((h2, trunk.model.nstates)))
-            fw.append(jnp.eye(h2, width + 1, 3))
+            fx.append(jnp.zeros((h2, trunk.model.nstates), dt))
+            fw.append(jnp.eye(h2, width + 1, 3, dtype=dt))
         F_x, F_w = jnp.concatenate(fx, axis=0), jnp.concatenate(fw, axis=0)
-        e_const = jnp.eye(1, width + 1, width)
+        e_const = jnp.eye(1, width + 1, width, dtype=dt)
         A = A.at[xs, t3].set(Bk[:, :-1] @ F_x)
         C = C.at[ys, t3].set(Dk[:, :-1] @ F_x)
         B = B.at[xs].set(Bk[:, :-1] @ F_w + Bk[:, -1:] * e_const)
