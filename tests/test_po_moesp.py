@@ -141,7 +141,7 @@ def test_consistency_error_shrinks_with_n():
 
 
 def _slicot_single(u, y, n, s):
-    ctrlsys = pytest.importorskip("ctrlsys", reason="ctrlsys (SLICOT) is a test dependency")
+    import ctrlsys  # SLICOT, a test dependency
     m, p = u.shape[1], y.shape[1]
     _, r, _, _, info = ctrlsys.ib01ad(
         "M", "C", "N", "O", "N", "N", s, m, p, np.asfortranarray(u), np.asfortranarray(y), 0.0, -1.0
@@ -154,7 +154,7 @@ def _slicot_single(u, y, n, s):
 
 
 def _slicot_multi(us, ys, n, s):
-    ctrlsys = pytest.importorskip("ctrlsys", reason="ctrlsys (SLICOT) is a test dependency")
+    import ctrlsys  # SLICOT, a test dependency
     m, p = us[0].shape[1], ys[0].shape[1]
     r = iwork = None
     for k, (u, y) in enumerate(zip(us, ys)):
@@ -300,10 +300,6 @@ def test_nan_under_jit_raises_runtime_error():
 
 
 def test_stable_hook_projects_unstable_a():
-    try:
-        import locojax._stability  # noqa: F401
-    except ImportError as exc:  # pragma: no cover - depends on the other helper's module
-        pytest.skip(f"locojax._stability not importable yet ({exc})")
     rng = np.random.default_rng(9)
     # Glued records of an unstable-looking system: a near-unit-circle oscillator plus
     # noise, so the unconstrained estimate has rho(A) > 0.9.

@@ -247,9 +247,7 @@ def test_bad_inputs_raise_value_errors_naming_the_argument(fitted):
 
 
 def test_refines_a_po_moesp_estimate_from_short_coloured_noise_data(counted):
-    po_moesp = getattr(locojax, "po_moesp", None)
-    if po_moesp is None:
-        pytest.skip("locojax.po_moesp is not available yet (issue: core identification)")
+    po_moesp = locojax.po_moesp
     rng = np.random.default_rng(31)
     us, ys = [], []
     for T in LENGTHS:  # same shapes and options as `fitted`: no new compilation

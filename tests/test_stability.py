@@ -190,9 +190,7 @@ def _oscillators(rng, radii):
 
 
 def test_po_moesp_stable():
-    po_moesp = getattr(locojax, "po_moesp", None)
-    if po_moesp is None:
-        pytest.skip("po_moesp not available yet")
+    po_moesp = locojax.po_moesp
     r = 0.999
     rng = np.random.default_rng(11)
     for _ in range(40):  # short noisy data of a lightly damped system: LS A often unstable
