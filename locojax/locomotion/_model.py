@@ -489,30 +489,25 @@ def identify_locomotion(
     for t, out, f in zip(trials, ps_gen, feats):
         R = np.asarray(_pelvis_rotation(preset, out, t.psi))
         chain_u.append(np.asarray(_leg_trunk_input(preset, out, R, f)))
-    blocks, x0s, chain_inputs = [], [], []
-    for k in range(3):
+
+    def fit_chain(k, full_inputs):
+        """Identify (and optionally refine) chain k on the columns of its inputs it uses."""
         say(f"{CHAIN_NAMES[k]} ({spec.chains[k][0]})")
-        us = [u[:, list(_chain_columns(preset, k))] for u in chain_u]
-        b, x0 = _fit_block(us, [t.chains[k] for t in trials], o[1 + k], h[1 + k], stable=stab, max_radius=rmax)
+        us = [u[:, list(_chain_columns(preset, k))] for u in full_inputs]
+        ys = [t.chains[k] for t in trials]
+        b, x0 = _fit_block(us, ys, o[1 + k], h[1 + k], stable=stab, max_radius=rmax)
         if refine:
             say(f"refining {CHAIN_NAMES[k]}")
-            b, x0 = _refine_block(b, us, [t.chains[k] for t in trials], x0, rmax)
-        blocks.append(b)
-        x0s.append(x0)
-        chain_inputs.append(us)
+            b, x0 = _refine_block(b, us, ys, x0, rmax)
+        return b, x0, us
+
+    legs_trunk = [fit_chain(k, chain_u) for k in range(3)]
+    trunk, trunk_x0, trunk_u = legs_trunk[2]
     lo, hi = _neck_columns(spec)
-    neck_gen = [np.asarray(blocks[2].run(u, x0))[:, lo:hi] for u, x0 in zip(chain_inputs[2], x0s[2])]
+    neck_gen = [np.asarray(trunk.run(u, x0))[:, lo:hi] for u, x0 in zip(trunk_u, trunk_x0)]
     arm_u = [np.asarray(_arm_input(n, f)) for n, f in zip(neck_gen, feats)]
-    for k in (3, 4):
-        say(f"{CHAIN_NAMES[k]} ({spec.chains[k][0]})")
-        us = [u[:, list(_chain_columns(preset, k))] for u in arm_u]
-        b, x0 = _fit_block(us, [t.chains[k] for t in trials], o[1 + k], h[1 + k], stable=stab, max_radius=rmax)
-        if refine:
-            say(f"refining {CHAIN_NAMES[k]}")
-            b, x0 = _refine_block(b, us, [t.chains[k] for t in trials], x0, rmax)
-        blocks.append(b)
-        x0s.append(x0)
-        chain_inputs.append(us)
+    arms = [fit_chain(k, arm_u) for k in (3, 4)]
+    blocks = [b for b, _, _ in legs_trunk + arms]
 
     speeds = [np.linalg.norm(np.diff(t.main[:, [0, 2]], axis=0), axis=1).mean() * fps for t in trials]
     return LocomotionModel(
