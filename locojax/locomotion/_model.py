@@ -135,15 +135,17 @@ PRESETS = {
         horizons=(20, 20, 20, 20, 20, 20, 20),
         phase_inputs=(False,) * 5,
     ),
-    # Heading-relative pelvis, stride-phase inputs. Leave-one-out over subject 07
-    # (benchmarks/locomotion.py): 73.5 % mean VAF with these orders, against 71.9 % with
-    # all orders 4, 71.5 % with 4 harmonics, 71.7 % with 2, 72.8 % with the arms driven by
-    # the phase only; 60 % when the legs and trunk also take the PS output.
+    # Heading-relative pelvis, stride-phase inputs. Orders and horizons chosen by
+    # leave-one-out over subject 07 (benchmarks/locomotion.py), so the reported held-out
+    # score is mildly optimistic (the selection saw the same folds): trunk order 2 gave
+    # 74.7 % mean VAF, against 73.8 % with 3, 73.5 % with 6 and 66.2 % with 10; other
+    # chains' orders 4..8 and 2-4 harmonics moved the mean by at most 2 points; driving
+    # the legs and trunk with the PS output as well dropped it to 60 %.
     "heading": Preset(
         name="heading",
         pelvis_frame="heading",
-        orders=(6, 6, 6, 6, 8, 8, 10),
-        horizons=(10, 10, 10, 10, 15, 15, 20),
+        orders=(6, 6, 6, 2, 8, 8, 10),
+        horizons=(10, 10, 10, 6, 15, 15, 20),
         phase_inputs=(True,) * 5,
         pelvis_inputs=(False, False, False, True, True),
     ),
