@@ -86,9 +86,7 @@ def nrmse(
 def fit(
     y: Float[Array, "time *channels"], yhat: Float[Array, "time *channels"], aggregate: str = "mean"
 ) -> Float[Array, "..."]:
-    """Fit in %: 100 * (1 - NRMSE), the MATLAB ``compare`` figure (module docstring)."""
-    squeeze = jnp.ndim(y) == 1
-    y, yhat = _prepare(y, yhat, aggregate, "fit")
-    num = jnp.sum((y - yhat) ** 2, axis=0)
-    den = jnp.sum((y - jnp.mean(y, axis=0, keepdims=True)) ** 2, axis=0)
-    return _finish(100.0 * (1.0 - jnp.sqrt(_ratio(num, den, aggregate))), aggregate, squeeze)
+    """Fit in %: 100 * (1 - NRMSE), the MATLAB ``compare`` figure (module docstring).
+
+    Affine in NRMSE, so every ``aggregate`` (mean, none, pooled) carries over as is."""
+    return 100.0 * (1.0 - nrmse(y, yhat, aggregate))

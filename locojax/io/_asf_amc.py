@@ -28,7 +28,7 @@ import os
 
 import numpy as np
 
-from ._bvh import _read_text
+from ._bvh import _float, _read_text
 from ._errors import MocapFormatError
 from ._motion import Motion, Skeleton, call_batched
 
@@ -49,15 +49,7 @@ class _Bone:
 def _floats(path, line, tokens, n, what):
     if len(tokens) != n:
         raise MocapFormatError(path, line, f"{what} needs {n} numbers, got {len(tokens)}")
-    out = []
-    for t in tokens:
-        try:
-            x = float(t)
-        except ValueError:
-            raise MocapFormatError(path, line, f"{what}: {t!r} is not a number") from None
-        if not math.isfinite(x):
-            raise MocapFormatError(path, line, f"{what}: {t!r} is not finite")
-        out.append(x)
+    out = [_float(path, line, t, what) for t in tokens]
     return np.array(out)
 
 
