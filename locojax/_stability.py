@@ -21,25 +21,31 @@ Algorithm.
 1. X = Q R; all work is on n x n matrices (||X A - Y||^2 = ||R A - Z||^2 + const).
 2. A_ls by least squares; if rho(A_ls) < r (1 - 1e-6) it is returned unchanged, with the
    Stein certificate P = sum_k (A_ls/r)^k (A_ls^T/r)^k.
-3. Otherwise a feasible start: the better of A_ls with eigenvalues clipped radially and
-   A_ls scaled, both to radius 0.999 r; S from the Stein solution of that start.
-4. Spectral projected gradient (Birgin, Martinez & Raydan 2000: Barzilai-Borwein steps,
-   nonmonotone Armijo line search) jointly on (S, B), B projected by singular-value
-   clipping at r (1 - 1e-6), stopped when the relative residual stalls (1e-6 over 10
-   steps) or after 300 steps; the best iterate is returned.
+3. Otherwise SOC's start (Mamakoukas et al. 2020): S = I, B = A_ls with its singular
+   values clipped at r (1 - 1e-6) (its Euclidean projection onto the ball).
+4. Accelerated projected gradient jointly on (S, B) (FISTA momentum, backtracking,
+   function-value restart; hand-written gradients), B projected by singular-value
+   clipping, until a step lowers the residual by less than 1e-7 (relative) or after
+   1000 steps. Every iterate is feasible and certified by P = S^-1 S^-T.
+5. Certified polish: from that A, move straight towards A_ls while rho < r (1 - 1e-6)^2
+   (bisection). The residual is convex in A, so it can only drop along the segment;
+   the point reached is certified by its own Stein solution. This is the final step
+   SOC takes unchecked (which the issue notes forfeits the certificate); here it is
+   taken only as far as a certificate exists, and that certificate is checked.
+6. The result is the best *certified* candidate among the polished point, the
+   projected-gradient point, eigenvalue clipping of A_ls and A_ls scaled onto the
+   bound (the last two with Stein certificates): never worse than either cheap method.
 The margin 1e-6 keeps r^2 P - A P A^T safely positive definite in float64; it costs
 about 2e-6 relative residual, so rho(A) < r strictly even for r = 1.
 
-Solvers (``solver=``). "spg" (default): the loop above, written here. "jaxopt":
-the same problem, objective, start and projection handed to jaxopt.ProjectedGradient
-(FISTA with backtracking; wrapped in ``_jaxopt.py``, the only module importing
-jaxopt). FISTA is not monotone on this nonconvex problem and S can drift towards
-singular, so its result is kept only if it is finite, certified in float64 and no
-worse than the start; otherwise the feasible start is returned. Measured by
-``benchmarks/stability.py`` (20 shift equations, n = 10, bound 1, 2-core CPU): on the
-"hard" family jaxopt reaches a slightly lower residual (+0.12 % median, +14 % max, vs
-+0.13 % / +15 % for spg; SOC +0.10 % / +13 %) but is about 6 times slower, so spg is
-the default.
+Solvers (``solver=``). "fista" (default): step 4 as written here. "jaxopt": the same
+problem, objective, start and projection handed to jaxopt.ProjectedGradient (FISTA
+with backtracking, no restart; wrapped in ``_jaxopt.py``, the only module importing
+jaxopt), followed by the same steps 5-6, which also guard against its failures (a
+non-finite or uncertified result is simply not picked). Measured by
+``benchmarks/stability.py`` (20 shift equations, n = 10, bound 1, 2-core CPU): both
+reach SOC's residuals (+0.096 % median, +12.9 % max on the "hard" family); jaxopt is
+5 to 8 times slower, so "fista" is the default.
 
 Differentiability: not differentiable. The result is the output of a nonconvex
 iterative solve behind a data-dependent branch (unchanged least squares vs projected
@@ -55,8 +61,10 @@ to learning stable linear dynamical systems", NIPS -- cuts on the top singular p
 until rho(A) <= 1, ends on the boundary without a certificate; Mamakoukas, Xherija &
 Murphey (2020), "Memory-efficient learning of stable linear dynamical systems for
 prediction and control", NeurIPS (SOC) -- A = S^{-1} O C S by fast projected gradient,
-the parametrisation used here; Birgin, Martinez & Raydan (2000), "Nonmonotone spectral
-projected gradient methods on convex sets", SIAM J. Optim. 10(4) -- the SPG iteration.
+the parametrisation and start used here; Beck & Teboulle (2009), "A fast iterative
+shrinkage-thresholding algorithm for linear inverse problems", SIAM J. Imaging Sci. 2(1)
+-- the momentum; O'Donoghue & Candes (2015), "Adaptive restart for accelerated gradient
+schemes", Found. Comput. Math. 15 -- the restart.
 """
 
 import equinox as eqx
@@ -139,85 +147,111 @@ def _spectral_radius(A):
 
 
 def _certify(A, P, r):
-    lam_p = jnp.linalg.eigvalsh(P)[0]
+    # the float64 check the result reports: smallest eigenvalues of P and r^2 P - A P A^T
+    lam_p = jnp.linalg.eigvalsh(0.5 * (P + P.T))[0]
     M = r**2 * P - _mm(_mm(A, P), A.T)
     lam_m = jnp.linalg.eigvalsh(0.5 * (M + M.T))[0]
     return (lam_p > 0) & (lam_m > 0)
 
 
-def _spg(loss, x0, radius, scale, maxiter=300, memory=10, ftol=1e-6):
-    """Spectral projected gradient (Birgin, Martinez & Raydan 2000) over (S, B).
+def _fista(G, H, c, x0, radius, maxiter=1000, tol=1e-7):
+    """Accelerated projected gradient with restart over (S, B), ||B||_2 <= radius.
 
-    Barzilai-Borwein step, projection of B onto the spectral-norm ball, and the
-    nonmonotone (Grippo-Lampariello-Lucidi) Armijo line search along the feasible
-    direction d = proj(x - alpha g) - x. x + lam d is a convex combination of feasible
-    points, so every iterate is feasible; the best iterate seen is returned.
+    Objective f(S, B) = <A, G A> - 2 <H, A> + c with A = S^{-1} B S (the reduced
+    least squares ||R A - Z||^2 + c0 in units of the unconstrained residual, so
+    f(A_ls) = 1). Gradients by hand (E = df/dA = 2 (G A - H)):
+    df/dB = S^{-T} E S^T and df/dS = (S^{-1} B)^T E - S^{-T} E A^T.
+    Nesterov / FISTA momentum (Beck & Teboulle 2009) with a backtracking step that
+    grows by 1.5 after each accepted step, and a function-value restart (O'Donoghue &
+    Candes 2015) whenever a step would raise f: the scheme SOC uses (Mamakoukas et
+    al. 2020). Iterates stay feasible (B is projected, S is free). Stops when a step
+    lowers f by less than ``tol`` (relative), after ``maxiter`` steps otherwise.
+    Returns the last accepted point (the best seen: accepted steps never raise f).
     """
-    f = lambda x: loss(x) / scale  # relative units, so tolerances are scale-free
-    vg = jax.value_and_grad(f)
 
-    def proj(x):
-        return x[0], _clip_singular_values(x[1], radius)
+    def value(S, B):
+        A = jnp.linalg.solve(S, _mm(B, S))
+        return jnp.sum(A * _mm(G, A)) - 2.0 * jnp.sum(H * A) + c
 
-    def dot(a, b):
-        return sum(jnp.vdot(u, v) for u, v in zip(a, b))
+    def value_and_grad(S, B):
+        Si = jnp.linalg.inv(S)
+        SiB = _mm(Si, B)
+        A = _mm(SiB, S)
+        GA = _mm(G, A)
+        f = jnp.sum(A * GA) - 2.0 * jnp.sum(H * A) + c
+        SiTE = _mm(Si.T, 2.0 * (GA - H))
+        gS = _mm(SiB.T, 2.0 * (GA - H)) - _mm(SiTE, A.T)
+        return f, (gS, _mm(SiTE, S.T))
 
-    def axpy(a, x, y):
-        return tuple(a * u + v for u, v in zip(x, y))
-
-    f0, g0 = vg(x0)
-    hist0 = jnp.full((memory,), f0)
-
-    def cond(c):
-        k, _, _, _, _, _, _, done, _ = c
+    def cond(carry):
+        k, *_, done = carry
         return (k < maxiter) & ~done
 
-    def body(c):
-        k, x, fx, g, alpha, hist, best, done, fbest = c
-        d = axpy(-1.0, x, proj(axpy(-alpha, g, x)))
-        gd = dot(g, d)
-        fref = jnp.max(hist)
+    def body(carry):
+        k, x, fx, y, t, step, done = carry
+        fy, (gS, gB) = value_and_grad(*y)
+
+        def trial(step):
+            z = (y[0] - step * gS, _clip_singular_values(y[1] - step * gB, radius))
+            fz = value(*z)
+            dS, dB = z[0] - y[0], z[1] - y[1]
+            # sufficient decrease: f(z) <= f(y) + <g, z - y> + ||z - y||^2 / (2 step)
+            model = fy + jnp.sum(gS * dS) + jnp.sum(gB * dB) + (jnp.sum(dS**2) + jnp.sum(dB**2)) / (2.0 * step)
+            return z, jnp.where(jnp.isfinite(fz), fz, jnp.inf), fz <= model
 
         def ls_cond(lc):
-            lam, fn, j = lc
-            return (j < 40) & ~(fn <= fref + 1e-4 * lam * gd)
+            _, _, _, ok, j = lc
+            return ~ok & (j < 50)
 
         def ls_body(lc):
-            lam, _, j = lc
-            lam = 0.5 * lam
-            fn = f(axpy(lam, d, x))
-            return lam, jnp.where(jnp.isfinite(fn), fn, jnp.inf), j + 1
+            step, *_, j = lc
+            step = 0.5 * step
+            return (step, *trial(step), j + 1)
 
-        fn1 = f(axpy(1.0, d, x))
-        lam, fn, _ = jax.lax.while_loop(ls_cond, ls_body, (1.0, jnp.where(jnp.isfinite(fn1), fn1, jnp.inf), 0))
-        ok = fn <= fref + 1e-4 * lam * gd
-        xn = axpy(lam, d, x)
-        fn, gn = vg(xn)
-        s = axpy(-1.0, x, xn)
-        y = axpy(-1.0, g, gn)
-        sy = dot(s, y)
-        alpha_n = jnp.where(sy > 0, dot(s, s) / jnp.where(sy > 0, sy, 1.0), 1e6)
-        alpha_n = jnp.clip(alpha_n, 1e-12, 1e12)
-        # stalled: the best value improved by less than ftol (relative) in `memory` steps
-        small = (k >= memory) & (hist[-1] - fbest < ftol)
-        improved = ok & (fn < fbest)
-        best = jax.tree.map(lambda a, b: jnp.where(improved, a, b), xn, best)
-        fbest = jnp.where(improved, fn, fbest)
-        hist = jnp.roll(hist, 1).at[0].set(jnp.where(ok, fn, fx))
-        x, fx, g = jax.tree.map(lambda a, b: jnp.where(ok, a, b), (xn, fn, gn), (x, fx, g))
-        return k + 1, x, fx, g, alpha_n, hist, best, done | small | ~ok, fbest
+        step, z, fz, _, _ = jax.lax.while_loop(ls_cond, ls_body, (step, *trial(step), 0))
+        restart = ~(fz <= fx)
+        t_next = 0.5 * (1.0 + jnp.sqrt(1.0 + 4.0 * t * t))
+        momentum = (t - 1.0) / t_next
+        y_next = tuple(b + momentum * (b - a) for a, b in zip(x, z))
+        pick = lambda a, b: jax.tree.map(lambda u, v: jnp.where(restart, u, v), a, b)  # noqa: E731
+        done = ~restart & (fx - fz < tol * fx)
+        return (
+            k + 1,
+            pick(x, z),
+            jnp.where(restart, fx, fz),
+            pick(x, y_next),
+            jnp.where(restart, 1.0, t_next),
+            jnp.where(restart, step, 1.5 * step),
+            done,
+        )
 
-    # first step of length ~1e-2 in the largest entry (Birgin et al. use 1/||P(x - g) - x||_inf)
-    gmax = jnp.maximum(jnp.maximum(jnp.max(jnp.abs(g0[0])), jnp.max(jnp.abs(g0[1]))), 1e-300)
-    alpha0 = jnp.clip(1e-2 / gmax, 1e-12, 1e12)
-    c = (0, x0, f0, g0, alpha0, hist0, x0, jnp.asarray(False), f0)
-    k, _, _, _, _, _, best, _, _ = jax.lax.while_loop(cond, body, c)
-    return best, k
+    f0, (gS0, gB0) = value_and_grad(*x0)
+    gmax = jnp.maximum(jnp.maximum(jnp.max(jnp.abs(gS0)), jnp.max(jnp.abs(gB0))), 1e-300)
+    carry = (0, x0, f0, x0, jnp.asarray(1.0, f0.dtype), jnp.clip(1e-2 / gmax, 1e-12, 1e12), jnp.asarray(False))
+    k, x, *_ = jax.lax.while_loop(cond, body, carry)
+    return x, k
+
+
+def _towards(A, A_target, radius, steps=30):
+    """Largest t in [0, 1] (bisection, 2^-steps) with rho(A + t (A_target - A)) < radius.
+
+    A must satisfy rho(A) < radius (t = 0 is feasible).
+    """
+    D = A_target - A
+
+    def body(_, lohi):
+        lo, hi = lohi
+        t = 0.5 * (lo + hi)
+        ok = _spectral_radius(A + t * D) < radius
+        return jnp.where(ok, t, lo), jnp.where(ok, hi, t)
+
+    lo, _ = jax.lax.fori_loop(0, steps, body, (jnp.zeros((), A.dtype), jnp.ones((), A.dtype)))
+    return A + lo * D
 
 
 @eqx.filter_jit
 @eqx.debug.assert_max_traces(max_traces=None)  # counts traces (tests check no retracing)
-def _stable_lstsq_jit(X, Y, max_radius, solver="spg"):
+def _stable_lstsq_jit(X, Y, max_radius, solver="fista"):
     X = eqx.error_if(X, ~jnp.all(jnp.isfinite(X)), "stable_lstsq: X contains NaN or inf")
     Y = eqx.error_if(Y, ~jnp.all(jnp.isfinite(Y)), "stable_lstsq: Y contains NaN or inf")
     r = eqx.error_if(
@@ -240,65 +274,59 @@ def _stable_lstsq_jit(X, Y, max_radius, solver="spg"):
     res_ls2 = sqres(A_ls)
     rho_ls = _spectral_radius(A_ls)
     r_in = r * (1.0 - _MARGIN)
+    r_edge = r_in * (1.0 - _MARGIN)  # candidates certified by a Stein solution stay below this
     was_stable = rho_ls < r_in
 
-    # Feasible start: the better of (i) A_ls with its eigenvalues outside the bound
-    # clipped radially to 0.999 r_in (cheap, often near-optimal, but can be poor for
-    # non-normal A_ls) and (ii) A_ls scaled to spectral radius 0.999 r_in. The Stein
-    # solution for A0/r_in gives ||P^{-1/2} A0 P^{1/2}||_2 < r_in (strict as P >= I).
-    lam, V = jnp.linalg.eig(A_ls)
-    r_start = 0.999 * r_in
-    lam_c = jnp.where(jnp.abs(lam) > r_start, lam * (r_start / jnp.abs(lam)).astype(lam.dtype), lam)
-    A_clip = jnp.real(jnp.linalg.solve(V.T, (V * lam_c[None, :]).T).T)  # V diag(lam_c) V^-1
-    A_scale = A_ls * jnp.where(was_stable, 1.0, r_start / rho_ls)
-    clip_ok = jnp.all(jnp.isfinite(A_clip)) & (_spectral_radius(A_clip) < r_in)
-    use_clip = clip_ok & (sqres(jnp.where(clip_ok, A_clip, A_scale)) < sqres(A_scale))
-    A0 = jnp.where(was_stable, A_ls, jnp.where(use_clip, A_clip, A_scale))
-    P0 = _stein(A0 / r_in)
-    L0 = jnp.linalg.cholesky(P0)
-    S0 = jax.scipy.linalg.solve_triangular(L0, eye, lower=True)  # S = L^{-1}, P = S^{-1} S^{-T}
-    B0 = _mm(_mm(S0, A0), L0)
-
-    def compose(S, B):
-        return jnp.linalg.solve(S, _mm(B, S))  # A = S^{-1} B S
-
-    def loss(params):
-        S, B = params
-        return sqres(compose(S, B))
-
-    def project(params, radius):
-        S, B = params
-        return S, _clip_singular_values(B, radius)
-
-    x_start = (S0, _clip_singular_values(B0, r_in))
-
     def solve_unstable(_):
-        if solver == "spg":
-            (S, B), it = _spg(loss, x_start, r_in, res_ls2)
+        # f(A) = sqres(A) / sqres(A_ls) as a quadratic <A, G A> - 2 <H, A> + c (reduced form).
+        scale = jnp.maximum(res_ls2, 1e-300 + 1e-12 * jnp.sum(Y**2))
+        G = _mm(R.T, R) / scale
+        H = _mm(R.T, Z) / scale
+        c = (jnp.sum(Z**2) + c0) / scale
+        # SOC's start (Mamakoukas et al. 2020): S = I and B the Euclidean projection of
+        # A_ls onto the ball, i.e. A_ls with its singular values clipped.
+        x_start = (eye, _clip_singular_values(A_ls, r_in))
+        if solver == "fista":
+            (S, B), it = _fista(G, H, c, x_start, r_in)
         else:
             from ._jaxopt import projected_gradient  # the only module importing jaxopt
 
-            (S, B), it = projected_gradient(
-                lambda x: loss(x) / res_ls2, project, x_start, r_in, maxiter=300, tol=1e-8
-            )
-            # FISTA on this nonconvex problem may diverge (S drifting to singular): keep
-            # the feasible start unless the result is finite, certified and better.
-            A_j = compose(S, B)
-            Sinv_j = jnp.linalg.inv(S)
-            ok = (
-                jnp.all(jnp.isfinite(A_j))
-                & jnp.all(jnp.isfinite(Sinv_j))
-                & _certify(A_j, _mm(Sinv_j, Sinv_j.T), r)
-                & (sqres(A_j) <= sqres(compose(*x_start)))
-            )
-            S, B = jax.tree.map(lambda a, b: jnp.where(ok, a, b), (S, B), x_start)
-        A = compose(S, B)
+            def loss(x):
+                A = jnp.linalg.solve(x[0], _mm(x[1], x[0]))
+                return jnp.sum(A * _mm(G, A)) - 2.0 * jnp.sum(H * A) + c
+
+            project = lambda x, radius: (x[0], _clip_singular_values(x[1], radius))  # noqa: E731
+            (S, B), it = projected_gradient(loss, project, x_start, r_in, maxiter=1000, tol=1e-8)
+        A_opt = jnp.linalg.solve(S, _mm(B, S))
         Sinv = jnp.linalg.inv(S)
-        P = _mm(Sinv, Sinv.T)
-        return A, P, jnp.asarray(it, jnp.int32)
+        P_opt = _mm(Sinv, Sinv.T)  # r^2 P - A P A^T = S^-1 (r^2 I - B B^T) S^-T > 0
+
+        # Certified polish (the step SOC takes unchecked): move from A_opt straight
+        # towards A_ls while rho < r_edge. The residual is convex in A, so it drops
+        # along the segment; the new point is certified by its own Stein solution.
+        safe_opt = jnp.where(jnp.all(jnp.isfinite(A_opt)), A_opt, 0.0)
+        A_pol = _towards(safe_opt, A_ls, r_edge)
+        # Cheap fallbacks, so the result is never worse than either: A_ls with the
+        # eigenvalues outside the bound clipped radially, and A_ls scaled onto the bound.
+        lam, V = jnp.linalg.eig(A_ls)
+        lam_c = jnp.where(jnp.abs(lam) > r_edge, lam * (r_edge / jnp.abs(lam)).astype(lam.dtype), lam)
+        A_clip = jnp.real(jnp.linalg.solve(V.T, (V * lam_c[None, :]).T).T)  # V diag(lam_c) V^-1
+        A_scale = A_ls * (r_edge / rho_ls)
+        cands = jnp.stack([A_opt, A_pol, A_clip, A_scale])
+        Ps = jnp.stack(
+            [P_opt]
+            + [_stein(jnp.where(jnp.isfinite(a), a, 0.0) / r_in) for a in (A_pol, A_clip, A_scale)]
+        )
+
+        def score(A, P):
+            ok = jnp.all(jnp.isfinite(A)) & jnp.all(jnp.isfinite(P)) & _certify(A, P, r)
+            return jnp.where(ok, sqres(jnp.where(jnp.isfinite(A), A, 0.0)), jnp.inf)
+
+        best = jnp.argmin(jax.vmap(score)(cands, Ps))
+        return cands[best], Ps[best], jnp.asarray(it, jnp.int32)
 
     def keep_ls(_):
-        return A_ls, P0, jnp.zeros((), jnp.int32)
+        return A_ls, _stein(A_ls / r_in), jnp.zeros((), jnp.int32)
 
     A, P, it = jax.lax.cond(was_stable, keep_ls, solve_unstable, None)
     P = 0.5 * (P + P.T)
@@ -318,7 +346,7 @@ def stable_lstsq(
     X: Float[Array, "rows states"],
     Y: Float[Array, "rows states"],
     max_radius: float = 0.999,
-    solver: str = "spg",
+    solver: str = "fista",
 ) -> StableLstsqResult:
     r"""min_A ||X A - Y||_F subject to rho(A) <= max_radius, with a Lyapunov certificate.
 
@@ -331,9 +359,10 @@ def stable_lstsq(
         X: (N, n), e.g. Gamma_down = Gamma[:-p] (method.md eq. 10).
         Y: (N, n), e.g. Gamma_up = Gamma[p:].
         max_radius: bound r on the spectral radius, in (0, 1].
-        solver: "spg" (default, spectral projected gradient written here) or "jaxopt"
-            (jaxopt.ProjectedGradient on the same problem, falling back to the
-            feasible start when it fails); both always return a certified A.
+        solver: "fista" (default: accelerated projected gradient with restart, written
+            here) or "jaxopt" (jaxopt.ProjectedGradient on the same problem and start);
+            either is followed by the same certified polish and fallbacks, so both
+            always return a certified A no worse than eigenvalue clipping.
 
     Returns:
         :class:`StableLstsqResult`; ``P`` certifies ``r**2 P - A P A^T > 0``.
@@ -355,6 +384,6 @@ def stable_lstsq(
         raise ValueError("stable_lstsq: X contains NaN or inf; clean the data first")
     if not isinstance(Y, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(Y))):
         raise ValueError("stable_lstsq: Y contains NaN or inf; clean the data first")
-    if solver not in ("spg", "jaxopt"):
-        raise ValueError(f"stable_lstsq: solver must be 'spg' or 'jaxopt', got {solver!r}")
+    if solver not in ("fista", "jaxopt"):
+        raise ValueError(f"stable_lstsq: solver must be 'fista' or 'jaxopt', got {solver!r}")
     return _stable_lstsq_jit(X, Y, jnp.asarray(max_radius, dtype=jnp.float64), solver)

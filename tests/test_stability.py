@@ -70,6 +70,13 @@ def test_guarantee_on_unstable_problems(n, count):
         res_sc = np.linalg.norm(X[k] @ A_sc - Y[k])
         res_k = np.linalg.norm(X[k] @ A - Y[k])
         assert res_k <= res_sc
+        # ... and no worse than eigenvalue clipping (numpy reference) to the same strict
+        # bound r (1 - 1e-6)^2 that the certified candidates keep (module docstring)
+        lam, V = np.linalg.eig(A_ls)
+        r_strict = r * (1 - 1e-6) ** 2
+        lam = np.where(np.abs(lam) > r_strict, lam / np.abs(lam) * r_strict, lam)
+        A_cl = np.real(V @ np.diag(lam) @ np.linalg.inv(V))
+        assert res_k <= np.linalg.norm(X[k] @ A_cl - Y[k]) * (1 + 1e-9)
         assert res_k >= np.linalg.norm(X[k] @ A_ls - Y[k]) * (1 - 1e-12)
         assert np.isclose(float(res.residual[k]), res_k, rtol=1e-9)
 
@@ -87,6 +94,17 @@ def test_jaxopt_solver_certified():
         A_ls = np.linalg.lstsq(X[k], Y[k], rcond=None)[0]
         A_sc = A_ls * (0.99 / np.max(np.abs(np.linalg.eigvals(A_ls))))
         assert np.linalg.norm(X[k] @ A - Y[k]) <= np.linalg.norm(X[k] @ A_sc - Y[k])
+
+
+def test_scalar_is_clipping():
+    # n = 1: min (x a - y)^2 s.t. |a| <= r is solved by clipping a_ls at r (analytic)
+    rng = np.random.default_rng(4)
+    x = rng.standard_normal((30, 1))
+    for a_true, r in ((1.3, 1.0), (-1.6, 0.9)):
+        y = a_true * x + 0.01 * rng.standard_normal((30, 1))
+        res = locojax.stable_lstsq(x, y, max_radius=r)
+        assert abs(float(res.A[0, 0]) - np.sign(a_true) * r) < 1e-5
+        assert bool(res.certified)
 
 
 @pytest.mark.parametrize("r", [0.9, 0.999])
