@@ -60,30 +60,28 @@ def pad_rows(x, rows: int):
     return np.concatenate([x, np.zeros((extra, x.shape[1]), x.dtype)], axis=0)
 
 
-def _numpy_block_products(Z):
+def _numpy_block_products(Z, lags):
     Z = np.asarray(Z)
-    return np.stack([Z.T @ Z, Z[:-1].T @ Z[1:], Z[:-2].T @ Z[2:]])
+    T = Z.shape[0]
+    return np.stack([Z[: T - k].T @ Z[k:] for k in range(lags)])
 
 
-def _block_products(Z: Float[Array, "blocks width"]) -> Float[Array, "3 width width"]:
-    """[Z^T Z, Z[:-1]^T Z[1:], Z[:-2]^T Z[2:]]: the only O(T) work of the Gram.
+def _block_products(Z: Float[Array, "rows width"], lags: int = 3) -> Float[Array, "lags width width"]:
+    """[Z^T Z, Z[:-1]^T Z[1:], ...] for lags 0 .. ``lags - 1``: the O(T) work of the Gram
+    (and, with ``lags=1``, of refine's normal equations).
 
-    On the CPU backend the three products go to numpy's BLAS through
-    ``jax.pure_callback``: XLA's CPU float64 matrix product is 2-4x slower than OpenBLAS
-    here (measured), and this is the step that scales with the record length. On other
-    backends they are XLA dots. (Not differentiable; identification need not be.)
+    On the CPU backend the products go to numpy's BLAS through ``jax.pure_callback``:
+    XLA's CPU float64 matrix product is 2-4x slower than OpenBLAS here (measured), and
+    this is the step that scales with the record length. On other backends they are
+    XLA dots. (Not differentiable; identification need not be.)
     """
     width = Z.shape[1]
     if jax.default_backend() == "cpu":
-        shape = jax.ShapeDtypeStruct((3, width, width), Z.dtype)
-        return jax.pure_callback(_numpy_block_products, shape, Z, vmap_method="sequential")
-    return jnp.stack(
-        [
-            jnp.dot(Z.T, Z, precision=_HIGHEST),
-            jnp.dot(Z[:-1].T, Z[1:], precision=_HIGHEST),
-            jnp.dot(Z[:-2].T, Z[2:], precision=_HIGHEST),
-        ]
-    )
+        shape = jax.ShapeDtypeStruct((lags, width, width), Z.dtype)
+        fn = lambda z: _numpy_block_products(z, lags)  # noqa: E731
+        return jax.pure_callback(fn, shape, Z, vmap_method="sequential")
+    T = Z.shape[0]
+    return jnp.stack([jnp.dot(Z[: T - k].T, Z[k:], precision=_HIGHEST) for k in range(lags)])
 
 
 @eqx.filter_jit

@@ -62,6 +62,8 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float, Int
 
+from ._hankel import _block_products
+from ._sensitivity import residual_jacobian, simulate_blocked
 from ._statespace import StateSpace, simulate
 
 _HIGHEST = jax.lax.Precision.HIGHEST
@@ -198,6 +200,176 @@ def _free_response_x0(model, U, Y, mask):
     return jax.vmap(one)(Y, forced, mask)
 
 
+def _gram(Z: Float[Array, "rows cols"]) -> Float[Array, "cols cols"]:
+    """Z^T Z (numpy BLAS on the CPU, see ``_hankel._block_products``: measured 2.4 ms vs
+    6.1 ms for XLA's product of a (6000, 119) Z). Not differentiable; the normal
+    equations need not be."""
+    return _block_products(Z, 1)[0]
+
+
+class _Solution(eqx.Module):
+    value: Array
+    result: optx.RESULTS
+    stats: dict
+
+
+def _lm_problem(theta0, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid):
+    """The residual function and the normal equations ``(r, J^T J, J^T r)`` of :func:`refine`
+    in the solver's parameters ``theta`` (only ``theta0``'s size and dtype are used)."""
+    dtype = theta0.dtype
+    K, T, _ = Us.shape
+    n, m, p = fixed["B"].shape[0], fixed["B"].shape[1], fixed["C"].shape[0]
+    keys = sorted(fit)  # the order of ravel_pytree over the theta dict
+    # Static map from theta (ravel order: sorted keys, each row-major) to the columns of
+    # the assembled normal equations, laid out [M = [A B] (a, c) | C | D | x0 (k, a)]
+    # as residual_jacobian makes them (M row-major over n + m columns).
+    nm, ns = n * (n + m), n * (n + m) + p * n + p * m
+    grid = np.arange(nm).reshape(n, n + m)
+    where = {
+        "A": grid[:, :n].reshape(-1),
+        "B": grid[:, n:].reshape(-1),
+        "C": nm + np.arange(p * n),
+        "D": nm + p * n + np.arange(p * m),
+        "x0": ns + np.arange(K * n),
+    }
+    perm = np.concatenate([where[k] for k in keys])
+    fit_A = constrained and "A" in fit
+    scale = w / jnp.sqrt(nvalid)  # (K, T, 1)
+    phi0_flat = jnp.concatenate([phi0[k].reshape(-1) for k in keys])
+    sreg = jnp.sqrt(regularisation)
+    npar = theta0.size
+    eye = jnp.eye(npar, dtype=dtype)
+
+    def mats_of(theta):
+        tree = unravel(theta)
+        mats = dict(fixed)
+        mats.update(tree)
+        if fit_A:
+            mats["A"] = max_radius * _contraction(tree["A"])
+        return tree, mats
+
+    def reg_residual(mats):
+        return sreg * (jnp.concatenate([mats[k].reshape(-1) for k in keys]) - phi0_flat)
+
+    def residual(theta):
+        _, mats = mats_of(theta)
+        sim = lambda u, x: simulate_blocked(mats["A"], mats["B"], mats["C"], mats["D"], x, u)  # noqa: E731
+        Yhat = jax.vmap(sim)(Us, mats["x0"])
+        return jnp.concatenate([((Yhat - Ys) * scale).reshape(-1), reg_residual(mats)])
+
+    def normal_equations(theta):
+        tree, mats = mats_of(theta)
+        sens = lambda x, u, y, wk: residual_jacobian(mats["A"], mats["B"], mats["C"], mats["D"], x, u, y, wk)  # noqa: E731
+        Z = jax.vmap(sens)(mats["x0"], Us, Ys, w[..., 0])  # (K, T p, nm + n + pn + pm + 1)
+        Gk = jax.vmap(_gram)(Z) / nvalid
+        rd = Z[:, :, -1].reshape(K, T, p) / jnp.sqrt(nvalid)
+        # Assemble [shared | x0_1 .. x0_K]: experiments share A, B, C, D; each x0 acts on
+        # its own experiment's rows only.
+        s_idx = np.concatenate([np.arange(nm), nm + n + np.arange(p * n + p * m)])
+        x_idx = nm + np.arange(n)
+        G_ss = jnp.sum(Gk[:, s_idx][:, :, s_idx], axis=0)
+        G_sx = jnp.concatenate(list(Gk[:, s_idx][:, :, x_idx]), axis=1)
+        G_xx = jsl.block_diag(*Gk[:, x_idx][:, :, x_idx])
+        G_nat = jnp.concatenate([jnp.concatenate([G_ss, G_sx], axis=1), jnp.concatenate([G_sx.T, G_xx], axis=1)], axis=0)
+        g_nat = jnp.concatenate([jnp.sum(Gk[:, s_idx, -1], axis=0), Gk[:, x_idx, -1].reshape(-1)])
+        G, g = G_nat[perm][:, perm], g_nat[perm]
+        rr = reg_residual(mats)
+        if fit_A:
+            # Chain rule through A = r contraction(M) on the A block (first in ravel order).
+            a = n * n
+            DA = jax.jacfwd(lambda M: max_radius * _contraction(M))(tree["A"]).reshape(a, a)
+            Dm = eye.at[:a, :a].set(DA)
+            G = G.at[:a, :].set(jnp.dot(DA.T, G[:a, :], precision=_HIGHEST))
+            G = G.at[:, :a].set(jnp.dot(G[:, :a], DA, precision=_HIGHEST))
+            g = g.at[:a].set(jnp.dot(DA.T, g[:a], precision=_HIGHEST))
+            G = G + regularisation * jnp.dot(Dm.T, Dm, precision=_HIGHEST)
+            g = g + sreg * jnp.dot(Dm.T, rr, precision=_HIGHEST)
+        else:
+            G = G + regularisation * eye
+            g = g + sreg * rr
+        return jnp.concatenate([rd.reshape(-1), rr]), 0.5 * (G + G.T), g
+
+    return residual, normal_equations
+
+
+def _lm_normal_equations(theta, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid):
+    """(r, J^T J, J^T r) at ``theta`` (exposed for the tests)."""
+    _, normal_equations = _lm_problem(theta, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid)
+    return normal_equations(theta)
+
+
+def _levenberg_marquardt(theta0, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid, max_steps, rtol, atol):
+    r"""Levenberg-Marquardt on the residuals of :func:`refine`, step for step the
+    algorithm of ``optimistix.LevenbergMarquardt`` (damped normal equations
+    ``(J^T J + \lambda I) p = J^T r`` with ``\lambda = 1 / step_size``, its classical
+    trust-region update 0.01 / 0.99 / x3.5 / x0.25 and its Cauchy termination on
+    ``rtol``, ``atol`` with the max norm), but with the structure exploited:
+
+    - ``J`` comes from one blocked sensitivity pass (:mod:`locojax._sensitivity`)
+      instead of one forward-mode tangent per parameter through the scan;
+    - ``J^T J`` and ``J^T r`` are one BLAS ``Z^T Z`` of ``Z = [J r]`` (:func:`_gram`),
+      formed only at accepted points; a rejected step costs one simulation and a
+      (parameters x parameters) Cholesky;
+    - the contraction map of A enters by the chain rule on the (n^2, n^2) block of
+      the normal equations, not on the tall Jacobian;
+    - one extra successful stop: a rejected step whose predicted decrease is below
+      10 eps times the loss (no step can lower it measurably).
+    """
+    residual, normal_equations = _lm_problem(theta0, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid)
+    dtype, npar = theta0.dtype, theta0.size
+    eye = jnp.eye(npar, dtype=dtype)
+    K, T, _ = Us.shape
+    p = Ys.shape[-1]
+
+    def damped_step(G, g, step_size):
+        big = step_size > jnp.finfo(dtype).eps
+        lam = jnp.where(big, 1 / jnp.where(big, step_size, 1.0), jnp.finfo(dtype).max)
+        factor = jsl.cho_factor(G + lam * eye, lower=True)
+        return jsl.cho_solve(factor, g)
+
+    def cond(carry):
+        *_, terminate, num_steps = carry
+        return jnp.invert(terminate) & (num_steps < max_steps)
+
+    def body(carry):
+        y, y_eval, r, G, g, step_size, first, _, num_steps = carry
+        r_eval = residual(y_eval)
+        d = y_eval - y
+        predicted = jnp.dot(d, g, precision=_HIGHEST) + 0.5 * jnp.dot(d, jnp.dot(G, d, precision=_HIGHEST), precision=_HIGHEST)
+        f_diff = 0.5 * jnp.sum(r_eval**2) - 0.5 * jnp.sum(r**2)
+        accept = (f_diff <= 0.01 * predicted) | first
+        good = (f_diff < 0.99 * predicted) & (predicted < 0) & jnp.invert(first)
+        mul = jnp.where(accept, jnp.where(good, 3.5, 1.0), 0.25)
+
+        def accepted(_):
+            r_new, G_new, g_new = normal_equations(y_eval)
+            y_conv = jnp.max(jnp.abs(d) / (atol + rtol * jnp.abs(y_eval))) < 1
+            f_conv = jnp.max(jnp.abs(r_new - r) / (atol + rtol * jnp.abs(r_new))) < 1
+            return y_eval, r_new, G_new, g_new, y_conv & f_conv
+
+        def rejected(_):
+            return y, r, G, g, jnp.array(False)
+
+        y, r, G, g, terminate = jax.lax.cond(accept, accepted, rejected, None)
+        # Stalled: a rejected step whose predicted decrease is within rounding of the
+        # loss cannot be resolved by any smaller step either (the gradient is at noise
+        # level); without this, the gauge directions of the state basis (zero curvature)
+        # keep the y-test of the Cauchy rule failing while the trust region shrinks to 0.
+        loss_half = 0.5 * jnp.sum(r**2)
+        stalled = jnp.invert(accept) & (-predicted <= 10 * jnp.finfo(dtype).eps * loss_half)
+        terminate = terminate | stalled
+        step_size = mul * step_size
+        y_eval = y - damped_step(G, g, step_size)
+        return y, y_eval, r, G, g, step_size, jnp.array(False), terminate, num_steps + 1
+
+    nres = K * T * p + npar
+    zeros_r, zeros_G = jnp.zeros(nres, dtype), jnp.zeros((npar, npar), dtype)
+    init = (theta0, theta0, zeros_r, zeros_G, jnp.zeros(npar, dtype), jnp.array(1.0, dtype), jnp.array(True), jnp.array(False), jnp.array(0))
+    y, *_, terminate, num_steps = jax.lax.while_loop(cond, body, init)
+    result = optx.RESULTS.where(terminate, optx.RESULTS.successful, optx.RESULTS.nonlinear_max_steps_reached)
+    return _Solution(value=y, result=result, stats={"num_steps": num_steps})
+
+
 # ---------------------------------------------------------------- the jitted core
 
 
@@ -275,11 +447,9 @@ def _refine_jit(model, U, Y, mask, x0, max_radius, regularisation, fit, constrai
         return jnp.sum(data_residual(realise(theta)) ** 2)
 
     if solver == "levenberg_marquardt":
-        # Damped normal equations (J^T J + lambda I) by Cholesky: the damping keeps them
-        # positive definite, and on CPU they are ~100x faster than lineax's QR of the
-        # tall (residuals x parameters) Jacobian.
-        lm = optx.LevenbergMarquardt(rtol, atol, linear_solver=lx.Normal(lx.Cholesky()))
-        sol = optx.least_squares(residuals, lm, theta0, max_steps=max_steps, throw=False)
+        sol = _levenberg_marquardt(
+            theta0, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid, max_steps, rtol, atol
+        )
     elif solver == "gauss_newton":
         # The state-basis gauge makes the Jacobian rank deficient: SVD gives the minimum-norm step.
         gn = optx.GaussNewton(rtol, atol, linear_solver=lx.SVD())
@@ -400,10 +570,19 @@ def refine(
       only approaches the bound asymptotically, so expect ``max_steps`` to be reached
       there: use ``throw=False`` (the returned iterate is still stable and no worse).
 
-    **Cost:** each Levenberg-Marquardt step is one forward-mode Jacobian through the
-    ``lax.scan`` (one tangent per parameter, n^2 + nm + pn + pm + Kn of them) and a
-    Cholesky solve of the damped normal equations; for locomotion chains
-    (n = 15, m = 6, p = 18, 4 x 400 samples) that is seconds per step on 2 CPU cores.
+    **Cost:** ``solver="levenberg_marquardt"`` runs the algorithm of
+    ``optimistix.LevenbergMarquardt`` (same damping, trust-region update and Cauchy
+    termination) with the structure exploited: at each accepted point one blocked
+    sensitivity pass (:mod:`locojax._sensitivity`, ``T / 32`` sequential steps instead of
+    ``T``) gives ``Z = [J r]`` and one BLAS ``Z^T Z`` gives ``J^T J`` and ``J^T r``
+    (``O(N p P^2)`` flops for ``P = n^2 + nm + pn + pm + Kn`` parameters); a rejected
+    step costs one simulation and a ``P x P`` Cholesky. It also stops (successfully)
+    when a rejected step's predicted decrease is below rounding of the loss. Measured
+    (2-core CPU, ``T = 2000``): about 2.5 ms per step for n = 4, p = 2 and 8-10 ms for
+    n = 8, p = 3. ``"gauss_newton"`` and ``"bfgs"`` use optimistix through
+    ``locojax.simulate`` (forward/reverse-mode derivatives through the scan, slower).
+    Not differentiable with respect to the data (the normal equations go through a
+    host callback on CPU).
 
     **Returns:** a :class:`RefineResult`. ``loss <= initial_loss`` always; if the
     solver's point would raise the loss or break the bound, a blend toward the start

@@ -266,3 +266,78 @@ def test_refines_a_po_moesp_estimate_from_short_coloured_noise_data(counted):
     assert float(res.loss) <= float(res.initial_loss)
     assert _val_error(res.model, TRUE) < _val_error(est.model, TRUE)
     assert _rho(res.model) <= 0.999
+
+
+def test_blocked_sensitivities_match_jacfwd_of_simulate_with_padding():
+    """The structured [J r] used by the Levenberg-Marquardt loop against jax.jacfwd of
+    the plain scan (locojax.simulate), per experiment, with a masked padded tail and a
+    length that is not a multiple of the block."""
+    from locojax import _sensitivity
+
+    model = _perturb(TRUE, seed=41, scale=0.05)
+    A, B, C, D = (jnp.asarray(getattr(model, k)) for k in "ABCD")
+    us, ys = _data(TRUE, (75, 40), seed=42)
+    T = 75
+    rng = np.random.default_rng(43)
+    for uk, yk in zip(us, ys):
+        L = uk.shape[0]
+        u = jnp.asarray(np.pad(uk, ((0, T - L), (0, 0))))
+        y = jnp.asarray(np.pad(yk, ((0, T - L), (0, 0))))
+        wgt = jnp.asarray((np.arange(T) < L).astype(float))
+        x0 = jnp.asarray(rng.standard_normal(N_STATES))
+
+        def resid(A, B, C, D, x0):
+            yhat = locojax.simulate(locojax.StateSpace(A, B, C, D), u, x0)
+            return ((yhat - y) * wgt[:, None]).reshape(-1)
+
+        jA, jB, jC, jD, jx = jax.jacfwd(resid, argnums=(0, 1, 2, 3, 4))(A, B, C, D, x0)
+        jM = jnp.concatenate([jA, jB], axis=-1).reshape(T * N_OUT, -1)  # [A B] row-major
+        expected = jnp.concatenate(
+            [jM, jx, jC.reshape(T * N_OUT, -1), jD.reshape(T * N_OUT, -1), resid(A, B, C, D, x0)[:, None]], axis=1
+        )
+        got = jax.jit(_sensitivity.residual_jacobian, static_argnums=8)(A, B, C, D, x0, u, y, wgt, 16)
+        assert got.shape == expected.shape
+        np.testing.assert_allclose(np.asarray(got), np.asarray(expected), rtol=1e-10, atol=1e-10 * float(jnp.max(jnp.abs(expected))))
+        assert np.all(np.asarray(got)[L * N_OUT :] == 0.0)  # padded rows carry nothing
+        sim = _sensitivity.simulate_blocked(A, B, C, D, x0, u, 16)
+        np.testing.assert_allclose(np.asarray(sim), np.asarray(locojax.simulate(model, u, x0)), rtol=1e-12, atol=1e-12)
+
+
+def test_lm_normal_equations_match_jacfwd_of_the_residuals():
+    """J^T J and J^T r at a generic point (constrained A, two padded experiments,
+    regularisation) from the structured path equal those of jax.jacfwd through
+    locojax.simulate and the contraction map."""
+    start = _perturb(TRUE, seed=51, scale=0.05)
+    u, y = _data(TRUE, (50, 35), seed=52)
+    U, Y, mask, _ = _refine._prepare(start, u, y, None)
+    n, K = N_STATES, 2
+    rng = np.random.default_rng(53)
+    fixed = dict(A=jnp.asarray(start.A), B=jnp.asarray(start.B), C=jnp.asarray(start.C), D=jnp.asarray(start.D), x0=jnp.asarray(rng.standard_normal((K, n))))
+    fit = ("A", "B", "C", "D", "x0")
+    radius, reg = jnp.asarray(0.999), jnp.asarray(0.3)
+    N0 = _refine._contraction(jnp.asarray(0.3 * rng.standard_normal((n, n))))
+    theta = {k: fixed[k] for k in fit}
+    theta["A"] = jnp.asarray(0.3 * rng.standard_normal((n, n)))
+    flat, unravel = jax.flatten_util.ravel_pytree(theta)
+    phi0 = dict(fixed, A=radius * N0)
+    w = mask[..., None]
+    nvalid = jnp.sum(mask)
+    normal = jax.jit(lambda th: _refine._lm_normal_equations(th, unravel, fixed, phi0, fit, True, radius, reg, U, Y, w, nvalid))
+    r, G, g = normal(flat)
+
+    def residuals(th):
+        mats = dict(fixed)
+        mats.update(unravel(th))
+        mats["A"] = radius * _refine._contraction(mats["A"])
+        ss = locojax.StateSpace(mats["A"], mats["B"], mats["C"], mats["D"])
+        Yhat = jax.vmap(lambda uk, xk: locojax.simulate(ss, uk, xk))(U, mats["x0"])
+        data = ((Yhat - Y) * w / jnp.sqrt(nvalid)).reshape(-1)
+        regr = [jnp.sqrt(reg) * (mats[k] - phi0[k]).reshape(-1) for k in sorted(fit)]
+        return jnp.concatenate([data, *regr])
+
+    J = jax.jit(jax.jacfwd(residuals))(flat)
+    r_ref = jax.jit(residuals)(flat)
+    np.testing.assert_allclose(np.asarray(r), np.asarray(r_ref), rtol=1e-10, atol=1e-12)
+    scale = float(jnp.max(jnp.abs(J.T @ J)))
+    np.testing.assert_allclose(np.asarray(G), np.asarray(J.T @ J), rtol=1e-9, atol=1e-11 * scale)
+    np.testing.assert_allclose(np.asarray(g), np.asarray(J.T @ r_ref), rtol=1e-9, atol=1e-11 * scale)
