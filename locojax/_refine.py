@@ -187,10 +187,12 @@ def _free_response_x0(model, U, Y, mask):
     """Least-squares x0 per experiment given the model (method.md eq. 16)."""
     K, T, _ = U.shape
     n = model.nstates
-    forced = jax.vmap(lambda u: simulate(model, u))(U)
+    A, B, C, D = model.A, model.B, model.C, model.D
+    zero_x = jnp.zeros(n, U.dtype)
+    forced = jax.vmap(lambda u: simulate_blocked(A, B, C, D, zero_x, u))(U)
     zeros = jnp.zeros((T, model.ninputs), U.dtype)
     # Columns of the extended observability matrix: free responses from unit states.
-    obs = jax.vmap(lambda e: simulate(model, zeros, e))(jnp.eye(n, dtype=U.dtype))  # (n, T, p)
+    obs = jax.vmap(lambda e: simulate_blocked(A, B, C, D, e, zeros))(jnp.eye(n, dtype=U.dtype))  # (n, T, p)
 
     def one(Yk, Fk, mk):
         Phi = (obs * mk[None, :, None]).reshape(n, -1).T
@@ -444,7 +446,11 @@ def _refine_jit(model, U, Y, mask, x0, max_radius, regularisation, fit, constrai
         return jnp.concatenate([data_residual(mats).reshape(-1), *reg])
 
     def data_loss(theta):
-        return jnp.sum(data_residual(realise(theta)) ** 2)
+        # no derivatives needed here: the blocked simulation (same recursion, equal to
+        # locojax.simulate to rounding, ~6x faster on the CPU)
+        mats = realise(theta)
+        sim = lambda u, x: simulate_blocked(mats["A"], mats["B"], mats["C"], mats["D"], x, u)  # noqa: E731
+        return jnp.sum(((jax.vmap(sim)(Us, mats["x0"]) - Ys) * w) ** 2) / nvalid
 
     if solver == "levenberg_marquardt":
         sol = _levenberg_marquardt(
