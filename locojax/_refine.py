@@ -62,8 +62,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float, Int
 
-from ._hankel import _block_products
-from ._sensitivity import residual_jacobian, simulate_blocked
+from ._sensitivity import residual_gram, simulate_blocked
 from ._statespace import StateSpace, simulate
 
 _HIGHEST = jax.lax.Precision.HIGHEST
@@ -202,13 +201,6 @@ def _free_response_x0(model, U, Y, mask):
     return jax.vmap(one)(Y, forced, mask)
 
 
-def _gram(Z: Float[Array, "rows cols"]) -> Float[Array, "cols cols"]:
-    """Z^T Z (numpy BLAS on the CPU, see ``_hankel._block_products``: measured 2.4 ms vs
-    6.1 ms for XLA's product of a (6000, 119) Z). Not differentiable; the normal
-    equations need not be."""
-    return _block_products(Z, 1)[0]
-
-
 class _Solution(eqx.Module):
     value: Array
     result: optx.RESULTS
@@ -224,7 +216,7 @@ def _lm_problem(theta0, unravel, fixed, phi0, fit, constrained, max_radius, regu
     keys = sorted(fit)  # the order of ravel_pytree over the theta dict
     # Static map from theta (ravel order: sorted keys, each row-major) to the columns of
     # the assembled normal equations, laid out [M = [A B] (a, c) | C | D | x0 (k, a)]
-    # as residual_jacobian makes them (M row-major over n + m columns).
+    # as residual_gram lays them out (M row-major over n + m columns).
     nm, ns = n * (n + m), n * (n + m) + p * n + p * m
     grid = np.arange(nm).reshape(n, n + m)
     where = {
@@ -261,10 +253,10 @@ def _lm_problem(theta0, unravel, fixed, phi0, fit, constrained, max_radius, regu
 
     def normal_equations(theta):
         tree, mats = mats_of(theta)
-        sens = lambda x, u, y, wk: residual_jacobian(mats["A"], mats["B"], mats["C"], mats["D"], x, u, y, wk)  # noqa: E731
-        Z = jax.vmap(sens)(mats["x0"], Us, Ys, w[..., 0])  # (K, T p, nm + n + pn + pm + 1)
-        Gk = jax.vmap(_gram)(Z) / nvalid
-        rd = Z[:, :, -1].reshape(K, T, p) / jnp.sqrt(nvalid)
+        sens = lambda x, u, y, wk: residual_gram(mats["A"], mats["B"], mats["C"], mats["D"], x, u, y, wk)  # noqa: E731
+        Gk, rd = jax.vmap(sens)(mats["x0"], Us, Ys, w[..., 0])  # Z^T Z per experiment, Z = [J r]
+        Gk = Gk / nvalid
+        rd = rd / jnp.sqrt(nvalid)
         # Assemble [shared | x0_1 .. x0_K]: experiments share A, B, C, D; each x0 acts on
         # its own experiment's rows only.
         s_idx = np.concatenate([np.arange(nm), nm + n + np.arange(p * n + p * m)])
@@ -309,8 +301,9 @@ def _levenberg_marquardt(theta0, unravel, fixed, phi0, fit, constrained, max_rad
 
     - ``J`` comes from one blocked sensitivity pass (:mod:`locojax._sensitivity`)
       instead of one forward-mode tangent per parameter through the scan;
-    - ``J^T J`` and ``J^T r`` are one BLAS ``Z^T Z`` of ``Z = [J r]`` (:func:`_gram`),
-      formed only at accepted points; a rejected step costs one simulation and a
+    - ``J^T J`` and ``J^T r`` are ``Z^T Z`` of ``Z = [J r]``, formed only at accepted
+      points, with the Kronecker structure of the C and D columns used
+      (:func:`locojax._sensitivity.residual_gram`); a rejected step costs one simulation and a
       (parameters x parameters) Cholesky;
     - the contraction map of A enters by the chain rule on the (n^2, n^2) block of
       the normal equations, not on the tall Jacobian;

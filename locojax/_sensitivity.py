@@ -29,6 +29,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ._hankel import _block_products
+
 _HIGHEST = jax.lax.Precision.HIGHEST
 BLOCK = 32  # samples per block: in-block work O(T b), sequential steps T / b
 
@@ -93,7 +95,7 @@ def simulate_blocked(
     return Y.reshape(-1, C.shape[0])[:T]
 
 
-def residual_jacobian(
+def residual_gram(
     A: Float[Array, "n n"],
     B: Float[Array, "n m"],
     C: Float[Array, "p n"],
@@ -103,13 +105,18 @@ def residual_jacobian(
     y: Float[Array, "time p"],
     weight: Float[Array, " time"],
     block: int = BLOCK,
-) -> Float[Array, "time*p cols"]:
-    """``Z = [J r]`` for the weighted residual ``r_t = weight_t (yhat_t - y_t)``.
+) -> tuple[Float[Array, "cols cols"], Float[Array, "time p"]]:
+    """``(Z^T Z, r)`` for ``Z = [J r]`` of the weighted residual ``r_t = weight_t (yhat_t - y_t)``:
+    ``J^T J`` in the leading block of ``Z^T Z``, ``J^T r`` in its last column, ``r^T r`` in
+    the corner.
 
-    Rows are ``(t, q)`` (time-major); the columns of ``J = dr / dtheta`` are, in order,
-    ``[A B]`` raveled row-major as one ``(n, n + m)`` matrix (column ``a (n + m) + c``),
-    then ``x0`` (``n``), ``C`` (``p n``, row-major), ``D`` (``p m``, row-major); the last
-    column is ``r``. ``Z^T Z`` holds both ``J^T J`` and ``J^T r``.
+    The columns of ``J = dr / dtheta`` are, in order, ``[A B]`` raveled row-major as one
+    ``(n, n + m)`` matrix (column ``a (n + m) + c``), then ``x0`` (``n``), ``C`` (``p n``,
+    row-major), ``D`` (``p m``, row-major). Only the ``[A B], x0`` columns are formed,
+    ``(time p, n (n + m) + n)``: the ``C, D`` columns are Kronecker products
+    ``e_q (x) weight_t v_t`` (module docstring), so their Gram blocks are
+    ``I_p (x) V^T V`` and their cross terms with the rest one product with ``V``. For
+    the locomotion chains (p = 12-18 outputs) that is most of the columns.
     """
     T = u.shape[0]
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
@@ -120,7 +127,7 @@ def residual_jacobian(
     P, Ab = _powers(A, b)
     X = _states(P, Ab, B, x0, ub)
     Yhat = _einsum("qa,jia->jiq", C, X) + _einsum("qc,jic->jiq", D, ub)
-    r = (Yhat - _blocks(y, b)) * wb
+    r = ((Yhat - _blocks(y, b)) * wb).reshape(-1, p)  # (nb b, p)
     V = jnp.concatenate([X, ub], axis=-1)  # v_t = [x_t; u_t]
     H = _einsum("qa,kab->kqb", C, P)  # C A^k, k < b
     within = _einsum("ilqa,jlc->jiqac", _toeplitz(H, b), V).reshape(nb, b, p, n * (n + m))
@@ -133,9 +140,27 @@ def residual_jacobian(
     Z0 = jnp.concatenate([jnp.zeros((n, n * (n + m)), A.dtype), jnp.eye(n, dtype=A.dtype)], axis=-1)
     _, Zs = jax.lax.scan(step, Z0, W)  # block-start sensitivities of x wrt [A B] and x0
     cross = _einsum("iqa,jak->jiqk", H, Zs)  # (nb, b, p, n (n+m) + n)
-    JMx = cross + jnp.concatenate([within, jnp.zeros((nb, b, p, n), A.dtype)], axis=-1)
+    JM = (cross + jnp.concatenate([within, jnp.zeros((nb, b, p, n), A.dtype)], axis=-1)) * wb[..., None]
+    k = JM.shape[-1]
+    JM = JM.reshape(nb * b, p, k)  # rows past T carry weight 0
+    Vw = (V * wb).reshape(nb * b, n + m)
+    G_MM = _gram(JM.reshape(nb * b * p, k))
+    G_MV = _einsum("tqk,tc->kqc", JM, Vw)  # against the [C D] columns, (k, p, n + m)
+    G_VV = jnp.dot(Vw.T, Vw, precision=_HIGHEST)
     eye_p = jnp.eye(p, dtype=A.dtype)
-    JC = _einsum("qr,jia->jiqra", eye_p, X).reshape(nb, b, p, p * n)
-    JD = _einsum("qr,jic->jiqrc", eye_p, ub).reshape(nb, b, p, p * m)
-    Z = jnp.concatenate([JMx * wb[..., None], JC * wb[..., None], JD * wb[..., None], r[..., None]], axis=-1)
-    return Z.reshape(nb * b * p, -1)[: T * p]
+    G_M = jnp.concatenate([G_MM, G_MV[..., :n].reshape(k, p * n), G_MV[..., n:].reshape(k, p * m)], axis=1)
+    G_C = jnp.concatenate([jnp.kron(eye_p, G_VV[:n, :n]), jnp.kron(eye_p, G_VV[:n, n:])], axis=1)
+    G_D = jnp.concatenate([jnp.kron(eye_p, G_VV[n:, :n]), jnp.kron(eye_p, G_VV[n:, n:])], axis=1)
+    g_V = jnp.dot(r.T, Vw, precision=_HIGHEST)  # (p, n + m): sum_t r_tq weight_t v_t
+    g = jnp.concatenate([_einsum("tqk,tq->k", JM, r), g_V[:, :n].reshape(-1), g_V[:, n:].reshape(-1)])
+    # rows [A B], x0 (G_M), then C and D (their cross terms with [A B], x0: G_M's transpose)
+    G = jnp.concatenate([G_M, jnp.concatenate([G_M[:, k:].T, jnp.concatenate([G_C, G_D], axis=0)], axis=1)], axis=0)
+    rr = jnp.sum(r**2)
+    ZtZ = jnp.concatenate([jnp.concatenate([G, g[:, None]], axis=1), jnp.concatenate([g, rr[None]])[None, :]], axis=0)
+    return ZtZ, r[:T]
+
+
+def _gram(Z: Float[Array, "rows cols"]) -> Float[Array, "cols cols"]:
+    """Z^T Z, by numpy's BLAS on the CPU (``_hankel._block_products``: XLA's CPU float64
+    product is 2-4x slower there). Not differentiable; the normal equations need not be."""
+    return _block_products(Z, 1)[0]

@@ -269,9 +269,9 @@ def test_refines_a_po_moesp_estimate_from_short_coloured_noise_data(counted):
 
 
 def test_blocked_sensitivities_match_jacfwd_of_simulate_with_padding():
-    """The structured [J r] used by the Levenberg-Marquardt loop against jax.jacfwd of
-    the plain scan (locojax.simulate), per experiment, with a masked padded tail and a
-    length that is not a multiple of the block."""
+    """The structured Z^T Z, Z = [J r], used by the Levenberg-Marquardt loop against
+    jax.jacfwd of the plain scan (locojax.simulate), per experiment, with a masked padded
+    tail and a length that is not a multiple of the block."""
     from locojax import _sensitivity
 
     model = _perturb(TRUE, seed=41, scale=0.05)
@@ -295,10 +295,12 @@ def test_blocked_sensitivities_match_jacfwd_of_simulate_with_padding():
         expected = jnp.concatenate(
             [jM, jx, jC.reshape(T * N_OUT, -1), jD.reshape(T * N_OUT, -1), resid(A, B, C, D, x0)[:, None]], axis=1
         )
-        got = jax.jit(_sensitivity.residual_jacobian, static_argnums=8)(A, B, C, D, x0, u, y, wgt, 16)
-        assert got.shape == expected.shape
-        np.testing.assert_allclose(np.asarray(got), np.asarray(expected), rtol=1e-10, atol=1e-10 * float(jnp.max(jnp.abs(expected))))
-        assert np.all(np.asarray(got)[L * N_OUT :] == 0.0)  # padded rows carry nothing
+        got, r = jax.jit(_sensitivity.residual_gram, static_argnums=8)(A, B, C, D, x0, u, y, wgt, 16)
+        ref = expected.T @ expected
+        assert got.shape == ref.shape
+        np.testing.assert_allclose(np.asarray(got), np.asarray(ref), rtol=1e-10, atol=1e-10 * float(jnp.max(jnp.abs(ref))))
+        np.testing.assert_allclose(np.asarray(r).reshape(-1), np.asarray(expected[:, -1]), rtol=1e-10, atol=1e-12)
+        assert np.all(np.asarray(r)[L:] == 0.0)  # padded rows carry nothing
         sim = _sensitivity.simulate_blocked(A, B, C, D, x0, u, 16)
         np.testing.assert_allclose(np.asarray(sim), np.asarray(locojax.simulate(model, u, x0)), rtol=1e-12, atol=1e-12)
 
