@@ -573,15 +573,16 @@ def refine(
     ``optimistix.LevenbergMarquardt`` (same damping, trust-region update and Cauchy
     termination) with the structure exploited: at each accepted point one blocked
     sensitivity pass (:mod:`locojax._sensitivity`, ``T / 32`` sequential steps instead of
-    ``T``) gives ``Z = [J r]`` and one BLAS ``Z^T Z`` gives ``J^T J`` and ``J^T r``
-    (``O(N p P^2)`` flops for ``P = n^2 + nm + pn + pm + Kn`` parameters); a rejected
-    step costs one simulation and a ``P x P`` Cholesky. It also stops (successfully)
-    when a rejected step's predicted decrease is below rounding of the loss. Measured
-    (2-core CPU, ``T = 2000``): about 2.5 ms per step for n = 4, p = 2 and 8-10 ms for
-    n = 8, p = 3. ``"gauss_newton"`` and ``"bfgs"`` use optimistix through
-    ``locojax.simulate`` (forward/reverse-mode derivatives through the scan, slower).
-    Not differentiable with respect to the data (the normal equations go through a
-    host callback on CPU).
+    ``T``) gives ``J^T J`` and ``J^T r``, forming only the ``[A B], x0`` columns of ``J``
+    (the C, D columns are Kronecker products, handled in closed form); a rejected step
+    costs one simulation and a ``P x P`` Cholesky (``P = n^2 + nm + pn + pm + Kn``
+    parameters). It also stops (successfully) when a rejected step's predicted decrease
+    is below rounding of the loss. Measured (2-core CPU, ``T = 2000``): a few ms per step
+    for n = 4, p = 2 and about 6-10 ms for n = 8, p = 3; about 0.3 s per step for a
+    locomotion chain (n = 10, m = 9, p = 18, 5 x 370 samples, P = 600).
+    ``"gauss_newton"`` and ``"bfgs"`` use optimistix through ``locojax.simulate``
+    (forward/reverse-mode derivatives through the scan, slower). Not differentiable with
+    respect to the data (the normal equations go through a host callback on CPU).
 
     **Returns:** a :class:`RefineResult`. ``loss <= initial_loss`` always; if the
     solver's point would raise the loss or break the bound, a blend toward the start

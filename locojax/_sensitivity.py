@@ -116,7 +116,8 @@ def residual_gram(
     ``(time p, n (n + m) + n)``: the ``C, D`` columns are Kronecker products
     ``e_q (x) weight_t v_t`` (module docstring), so their Gram blocks are
     ``I_p (x) V^T V`` and their cross terms with the rest one product with ``V``. For
-    the locomotion chains (p = 12-18 outputs) that is most of the columns.
+    the locomotion chains (p = 12-18 outputs) that is most of the columns; when they are
+    fewer than the formed ones (small p) the whole ``Z`` is formed and multiplied instead.
     """
     T = u.shape[0]
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
@@ -144,10 +145,17 @@ def residual_gram(
     k = JM.shape[-1]
     JM = JM.reshape(nb * b, p, k)  # rows past T carry weight 0
     Vw = (V * wb).reshape(nb * b, n + m)
+    eye_p = jnp.eye(p, dtype=A.dtype)
+    if p * (n + m) <= k:
+        # Few C, D columns (small p): one product of the whole Z = [J r] is cheaper than
+        # the handful of small products below (per-operation overhead dominates).
+        JC = _einsum("qr,ta->tqra", eye_p, Vw[:, :n]).reshape(nb * b, p, p * n)
+        JD = _einsum("qr,tc->tqrc", eye_p, Vw[:, n:]).reshape(nb * b, p, p * m)
+        Z = jnp.concatenate([JM, JC, JD, r[..., None]], axis=-1)
+        return _gram(Z.reshape(nb * b * p, -1)), r[:T]
     G_MM = _gram(JM.reshape(nb * b * p, k))
     G_MV = _einsum("tqk,tc->kqc", JM, Vw)  # against the [C D] columns, (k, p, n + m)
     G_VV = jnp.dot(Vw.T, Vw, precision=_HIGHEST)
-    eye_p = jnp.eye(p, dtype=A.dtype)
     G_M = jnp.concatenate([G_MM, G_MV[..., :n].reshape(k, p * n), G_MV[..., n:].reshape(k, p * m)], axis=1)
     G_C = jnp.concatenate([jnp.kron(eye_p, G_VV[:n, :n]), jnp.kron(eye_p, G_VV[:n, n:])], axis=1)
     G_D = jnp.concatenate([jnp.kron(eye_p, G_VV[n:, :n]), jnp.kron(eye_p, G_VV[n:, n:])], axis=1)

@@ -343,3 +343,32 @@ def test_lm_normal_equations_match_jacfwd_of_the_residuals():
     scale = float(jnp.max(jnp.abs(J.T @ J)))
     np.testing.assert_allclose(np.asarray(G), np.asarray(J.T @ J), rtol=1e-9, atol=1e-11 * scale)
     np.testing.assert_allclose(np.asarray(g), np.asarray(J.T @ r_ref), rtol=1e-9, atol=1e-11 * scale)
+
+
+@pytest.mark.parametrize("n,m,p", [(4, 2, 3), (2, 1, 6)])  # whole-Z path, Kronecker path
+def test_residual_gram_both_paths_match_jacfwd(n, m, p):
+    """residual_gram forms Z = [J r] whole when the C, D columns are few, and handles them
+    in closed form when they are many (p (n + m) > n (n + m) + n): both against jax.jacfwd
+    of locojax.simulate, with a masked padded tail."""
+    from locojax import _sensitivity
+
+    rng = np.random.default_rng(61 + p)
+    A = jnp.asarray(0.9 * np.linalg.qr(rng.standard_normal((n, n)))[0])
+    B, C, D = (jnp.asarray(rng.standard_normal(s)) for s in ((n, m), (p, n), (p, m)))
+    x0 = jnp.asarray(rng.standard_normal(n))
+    T, L = 45, 37
+    u = jnp.asarray(rng.standard_normal((T, m)))
+    y = jnp.asarray(rng.standard_normal((T, p)))
+    wgt = jnp.asarray((np.arange(T) < L).astype(float))
+
+    def resid(A, B, C, D, x0):
+        yhat = locojax.simulate(locojax.StateSpace(A, B, C, D), u, x0)
+        return ((yhat - y) * wgt[:, None]).reshape(-1)
+
+    jA, jB, jC, jD, jx = jax.jacfwd(resid, argnums=(0, 1, 2, 3, 4))(A, B, C, D, x0)
+    jM = jnp.concatenate([jA, jB], axis=-1).reshape(T * p, -1)
+    Z = jnp.concatenate([jM, jx, jC.reshape(T * p, -1), jD.reshape(T * p, -1), resid(A, B, C, D, x0)[:, None]], axis=1)
+    got, r = jax.jit(_sensitivity.residual_gram, static_argnums=8)(A, B, C, D, x0, u, y, wgt, 8)
+    ref = Z.T @ Z
+    np.testing.assert_allclose(np.asarray(got), np.asarray(ref), rtol=1e-10, atol=1e-10 * float(jnp.max(jnp.abs(ref))))
+    np.testing.assert_allclose(np.asarray(r).reshape(-1), np.asarray(Z[:, -1]), rtol=1e-10, atol=1e-12)

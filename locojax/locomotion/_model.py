@@ -549,9 +549,11 @@ def _neck_columns(spec) -> tuple[int, int]:
 
 
 #: Weight of the pull toward the subspace estimate during refinement (``locojax.refine``'s
-#: ``regularisation``): five short trials are few data for an output-error fit of every
-#: entry of A, B, C, D.
-REFINE_REGULARISATION = 1e-2
+#: ``regularisation``, in normalised units): five short trials are few data for an
+#: output-error fit of every entry of A, B, C, D. Chosen on leave-one-out folds of
+#: subject 07 (so mildly optimistic): 1e-2 over-fits (07_08: 71.2 % -> 69.6 % held out),
+#: 1 gives 74.7 % -> 76.0 % mean held-out VAF over the six folds, 10 pulls back too hard.
+REFINE_REGULARISATION = 1.0
 
 
 def _refine_block(b: Block, us, ys, x0s, max_radius):
