@@ -60,6 +60,9 @@ def pad_rows(x, rows: int):
     return np.concatenate([x, np.zeros((extra, x.shape[1]), x.dtype)], axis=0)
 
 
+_CALLBACK_FLOPS = 3e7  # below this a numpy callback's fixed cost outweighs its faster BLAS
+
+
 def _numpy_block_products(Z, lags):
     Z = np.asarray(Z)
     T = Z.shape[0]
@@ -70,13 +73,14 @@ def _block_products(Z: Float[Array, "rows width"], lags: int = 3) -> Float[Array
     """[Z^T Z, Z[:-1]^T Z[1:], ...] for lags 0 .. ``lags - 1``: the O(T) work of the Gram
     (and, with ``lags=1``, of refine's normal equations).
 
-    On the CPU backend the products go to numpy's BLAS through ``jax.pure_callback``:
+    On the CPU backend large products go to numpy's BLAS through ``jax.pure_callback``:
     XLA's CPU float64 matrix product is 2-4x slower than OpenBLAS here (measured), and
-    this is the step that scales with the record length. On other backends they are
-    XLA dots. (Not differentiable; identification need not be.)
+    this is the step that scales with the record length. The callback itself costs about
+    1 ms (measured), so products under ~3e7 flops stay XLA dots, as on other backends.
+    (Not differentiable; identification need not be.)
     """
     width = Z.shape[1]
-    if jax.default_backend() == "cpu":
+    if jax.default_backend() == "cpu" and lags * Z.shape[0] * width * width > _CALLBACK_FLOPS:
         shape = jax.ShapeDtypeStruct((lags, width, width), Z.dtype)
         fn = lambda z: _numpy_block_products(z, lags)  # noqa: E731
         return jax.pure_callback(fn, shape, Z, vmap_method="sequential")
