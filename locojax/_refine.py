@@ -541,8 +541,9 @@ def refine(
     Minimises the loss in the module docstring, the mean over valid samples of the
     squared simulation error of ``locojax.simulate`` (per output channel divided by
     that channel's standard deviation when ``normalise=True``), plus
-    ``regularisation * ||phi - phi0||^2`` toward the start, with optimistix, jit-compiled
-    end to end (one compilation per shape and option set).
+    ``regularisation * ||phi - phi0||^2`` toward the start, by Levenberg-Marquardt on
+    exact sensitivities (default) or optimistix's Gauss-Newton / BFGS, jit-compiled end
+    to end (one compilation per shape and option set).
 
     **Arguments:**
 
