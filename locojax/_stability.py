@@ -44,8 +44,9 @@ with backtracking, no restart; wrapped in ``_jaxopt.py``, the only module import
 jaxopt), followed by the same steps 5-6, which also guard against its failures (a
 non-finite or uncertified result is simply not picked). Measured by
 ``benchmarks/stability.py`` (20 shift equations, n = 10, bound 1, 2-core CPU): both
-reach SOC's residuals (+0.096 % median, +12.9 % max on the "hard" family); jaxopt is
-5 to 8 times slower, so "fista" is the default.
+reach SOC's residuals (+0.096 % median, +12.9 % max on the "hard" family) and "fista"
+takes 12-13 ms per problem, 3.5-5.5x faster than a numpy SOC; jaxopt is about 5 times
+slower, so "fista" is the default.
 
 Differentiability: not differentiable. The result is the output of a nonconvex
 iterative solve behind a data-dependent branch (unchanged least squares vs projected
