@@ -86,13 +86,16 @@ def simulate_blocked(
     block: int = BLOCK,
 ) -> Float[Array, "time p"]:
     """Same output as ``locojax.simulate`` (up to rounding), computed in blocks."""
-    T = u.shape[0]
-    b = min(block, T)
+    Y = _blocked_run(A, B, C, D, x0, u, min(block, u.shape[0]))[-1]
+    return Y.reshape(-1, C.shape[0])[: u.shape[0]]
+
+
+def _blocked_run(A, B, C, D, x0, u, b: int):
+    """Blocked inputs (nb, b, m), powers A^0..A^{b-1} and A^b, states and outputs (nb, b, .)."""
     ub = _blocks(u, b)
     P, Ab = _powers(A, b)
     X = _states(P, Ab, B, x0, ub)
-    Y = _einsum("qa,jia->jiq", C, X) + _einsum("qc,jic->jiq", D, ub)
-    return Y.reshape(-1, C.shape[0])[:T]
+    return ub, P, Ab, X, _einsum("qa,jia->jiq", C, X) + _einsum("qc,jic->jiq", D, ub)
 
 
 def residual_gram(
@@ -122,12 +125,9 @@ def residual_gram(
     T = u.shape[0]
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     b = min(block, T)
-    ub = _blocks(u, b)
+    ub, P, Ab, X, Yhat = _blocked_run(A, B, C, D, x0, u, b)
     nb = ub.shape[0]
     wb = _blocks(weight[:, None], b)  # (nb, b, 1), zero past the end
-    P, Ab = _powers(A, b)
-    X = _states(P, Ab, B, x0, ub)
-    Yhat = _einsum("qa,jia->jiq", C, X) + _einsum("qc,jic->jiq", D, ub)
     r = ((Yhat - _blocks(y, b)) * wb).reshape(-1, p)  # (nb b, p)
     V = jnp.concatenate([X, ub], axis=-1)  # v_t = [x_t; u_t]
     H = _einsum("qa,kab->kqb", C, P)  # C A^k, k < b
