@@ -160,14 +160,31 @@ def _certify(A, P, r):
     return (lam_p > 0) & (lam_m > 0)
 
 
+def _soc_value(G, H, c, S, B):
+    """f(S, B) = <A, G A> - 2 <H, A> + c with A = S^{-1} B S."""
+    A = jnp.linalg.solve(S, _mm(B, S))
+    return jnp.sum(A * _mm(G, A)) - 2.0 * jnp.sum(H * A) + c
+
+
+def _soc_value_and_grad(G, H, c, S, B):
+    """f and (df/dS, df/dB) by hand: with E = df/dA = 2 (G A - H),
+    df/dB = S^{-T} E S^T and df/dS = (S^{-1} B)^T E - S^{-T} E A^T."""
+    Si = jnp.linalg.inv(S)
+    SiB = _mm(Si, B)
+    A = _mm(SiB, S)
+    GA = _mm(G, A)
+    f = jnp.sum(A * GA) - 2.0 * jnp.sum(H * A) + c
+    E = 2.0 * (GA - H)
+    SiTE = _mm(Si.T, E)
+    return f, (_mm(SiB.T, E) - _mm(SiTE, A.T), _mm(SiTE, S.T))
+
+
 def _fista(G, H, c, x0, radius, maxiter=1000, tol=1e-7, run=True):
     """Accelerated projected gradient with restart over (S, B), ||B||_2 <= radius.
 
     Objective f(S, B) = <A, G A> - 2 <H, A> + c with A = S^{-1} B S (the reduced
     least squares ||R A - Z||^2 + c0 in units of the unconstrained residual, so
-    f(A_ls) = 1). Gradients by hand (E = df/dA = 2 (G A - H)):
-    df/dB = S^{-T} E S^T and df/dS = (S^{-1} B)^T E - S^{-T} E A^T.
-    Nesterov / FISTA momentum (Beck & Teboulle 2009) with a backtracking step that
+    f(A_ls) = 1), gradients by hand (:func:`_soc_value_and_grad`). Nesterov / FISTA momentum (Beck & Teboulle 2009) with a backtracking step that
     grows by 1.5 after each accepted step, and a function-value restart (O'Donoghue &
     Candes 2015) whenever a step would raise f: the scheme SOC uses (Mamakoukas et
     al. 2020). Iterates stay feasible (B is projected, S is free). Stops when a step
@@ -176,19 +193,8 @@ def _fista(G, H, c, x0, radius, maxiter=1000, tol=1e-7, run=True):
     Returns the last accepted point (the best seen: accepted steps never raise f).
     """
 
-    def value(S, B):
-        A = jnp.linalg.solve(S, _mm(B, S))
-        return jnp.sum(A * _mm(G, A)) - 2.0 * jnp.sum(H * A) + c
-
-    def value_and_grad(S, B):
-        Si = jnp.linalg.inv(S)
-        SiB = _mm(Si, B)
-        A = _mm(SiB, S)
-        GA = _mm(G, A)
-        f = jnp.sum(A * GA) - 2.0 * jnp.sum(H * A) + c
-        SiTE = _mm(Si.T, 2.0 * (GA - H))
-        gS = _mm(SiB.T, 2.0 * (GA - H)) - _mm(SiTE, A.T)
-        return f, (gS, _mm(SiTE, S.T))
+    value = lambda S, B: _soc_value(G, H, c, S, B)  # noqa: E731
+    value_and_grad = lambda S, B: _soc_value_and_grad(G, H, c, S, B)  # noqa: E731
 
     def cond(carry):
         k, *_, done = carry

@@ -233,3 +233,36 @@ def test_po_moesp_stable():
     assert np.max(np.abs(np.linalg.eigvals(np.asarray(a.model.A)))) < r
     for name in ("A", "B", "C", "D"):
         np.testing.assert_array_equal(np.asarray(getattr(a.model, name)), np.asarray(getattr(b.model, name)))
+
+
+def test_hand_gradient_matches_autodiff():
+    # the projected-gradient loop uses hand-written derivatives of f(S, B) = ||R S^-1 B S - Z||^2
+    # (reduced form); check them against jax.grad of the plain composition
+    rng = np.random.default_rng(12)
+    n = 6
+    R = jnp.asarray(rng.standard_normal((n, n)))
+    Z = jnp.asarray(rng.standard_normal((n, n)))
+    G, H, c = R.T @ R, R.T @ Z, jnp.sum(Z**2)
+    S = jnp.asarray(np.eye(n) + 0.3 * rng.standard_normal((n, n)))
+    B = jnp.asarray(0.5 * rng.standard_normal((n, n)))
+
+    def plain(S, B):
+        return jnp.sum((R @ jnp.linalg.inv(S) @ B @ S - Z) ** 2)
+
+    f, (gS, gB) = _stability._soc_value_and_grad(G, H, c, S, B)
+    rS, rB = jax.grad(plain, argnums=(0, 1))(S, B)
+    np.testing.assert_allclose(float(f), float(plain(S, B)), rtol=1e-12)
+    np.testing.assert_allclose(float(_stability._soc_value(G, H, c, S, B)), float(plain(S, B)), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(gS), np.asarray(rS), rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(gB), np.asarray(rB), rtol=1e-9, atol=1e-10)
+
+
+def test_projection_is_singular_value_clipping():
+    # the eigensolver-based projection against numpy's SVD (independent reference)
+    rng = np.random.default_rng(13)
+    B = 2.0 * rng.standard_normal((7, 7))
+    U, s, Vt = np.linalg.svd(B)
+    ref = (U * np.minimum(s, 1.5)) @ Vt
+    got = np.asarray(_stability._clip_singular_values(jnp.asarray(B), 1.5))
+    np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10)
+    assert np.linalg.norm(got, 2) <= 1.5 * (1 + 1e-12)
