@@ -7,11 +7,19 @@ counted on the rest (``locojax.locomotion.evaluate``). Reported per preset: mean
 per-chain VAF, foot skate (synthesised vs the recordings measured the same way), path
 error, stability, and the warm time to identify a model from four trials.
 
-    python benchmarks/locomotion.py [--data DIR] [--presets paper heading] [--refine] [--stability]
+    python benchmarks/locomotion.py [--data DIR] [--presets paper heading] [--refine] [--stability] [--ceiling]
 
 ``--stability`` also identifies every fold without the stability constraint and reports
 which chain models came out with spectral radius above the bound, and the held-out VAF
 with and without the constraint (issue 3's question on the locomotion chains).
+
+``--ceiling`` asks how much of the recorded joint angles a stride phase can explain at
+all: per chain, the joint angles are regressed (least squares, no dynamics) on
+[1, cos k phi, sin k phi], k = 1..harmonics, with phi the path's stride phase
+(``gait_phase``, as the heading preset uses), scored like ``evaluate`` (VAF after the
+first 0.5 s). "in-sample" fits each trial's own coefficients: the best any model driven
+by that phase alone can do on the trial. "leave-one-out" fits them on the other five
+trials: a static map from phase to pose.
 
 The data used in this project was obtained from mocap.cs.cmu.edu. The database was
 created with funding from NSF EIA-0196217.
@@ -30,7 +38,10 @@ import numpy as np
 import locojax
 from locojax import io
 from locojax._datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir, subject_07
+from locojax import chains as _chains
 from locojax.locomotion import PRESETS, evaluate, identify_locomotion
+from locojax.locomotion._model import _to_heading_frame, _trial, chain_vaf
+from locojax.locomotion._paths import gait_phase, phase_features
 
 
 def load_trials(data):
@@ -48,12 +59,38 @@ def loo(motions, names, preset, refine):
     return rows
 
 
+def phase_ceiling(motions, harmonics=(3, 6, 10), fit_seconds=0.5):
+    """Rows (harmonics, kind, per-chain VAF list, mean) of the static phase regressions."""
+    spec = _chains.detect_chain_spec(motions[0].skeleton)
+    trials = [_trial(m, spec) for m in motions]
+    fps = trials[0].fps
+    n_fit = int(round(fit_seconds * fps))
+    phases = [np.asarray(gait_phase(np.asarray(_to_heading_frame(t.full - t.main, t.psi))[:, 1], fps)) for t in trials]
+    rows = []
+    for h in harmonics:
+        F = [np.concatenate([np.ones((len(p), 1)), np.asarray(phase_features(p, h))], axis=1) for p in phases]
+        vaf = {"in-sample": np.zeros((len(trials), 5)), "leave-one-out": np.zeros((len(trials), 5))}
+        for k in range(5):
+            for i, t in enumerate(trials):
+                y = t.chains[k]
+                own = np.linalg.lstsq(F[i], y, rcond=None)[0]
+                vaf["in-sample"][i, k] = chain_vaf(y[n_fit:], (F[i] @ own)[n_fit:])
+                others = [j for j in range(len(trials)) if j != i]
+                coef = np.linalg.lstsq(
+                    np.concatenate([F[j] for j in others]), np.concatenate([trials[j].chains[k] for j in others]), rcond=None
+                )[0]
+                vaf["leave-one-out"][i, k] = chain_vaf(y[n_fit:], (F[i] @ coef)[n_fit:])
+        rows += [(h, kind, v.mean(axis=0), float(v.mean())) for kind, v in vaf.items()]
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default=None, help="CMU data directory (default: ../shared/data/cmu)")
     ap.add_argument("--presets", nargs="+", default=["paper", "heading"])
     ap.add_argument("--refine", action="store_true", help="also report refined models")
     ap.add_argument("--stability", action="store_true", help="also identify without the stability constraint")
+    ap.add_argument("--ceiling", action="store_true", help="also report the static stride-phase regression ceiling")
     args = ap.parse_args(argv)
     data = cmu_data_dir(args.data)
     if data is None:
@@ -86,6 +123,13 @@ def main(argv=None):
             print(f"|  | models with spectral radius >= 0.999 in some fold: {', '.join(unstable) or 'none'} |||||||||")
         per_trial = ", ".join(f"{n} {r['mean_vaf']:.1f}" for n, r in rows)
         print(f"|  | per held-out trial: {per_trial} |||||||||")
+
+    if args.ceiling:
+        print("\n## What the stride phase alone explains (static regression on phase harmonics, VAF %)\n")
+        print("| harmonics | fit | mean VAF | S1 | S2 | S3 | S4 | S5 |")
+        print("|---|---|---|---|---|---|---|---|")
+        for h, kind, per_chain, mean in phase_ceiling(motions):
+            print(f"| {h} | {kind} | {mean:.1f} | " + " | ".join(f"{v:.1f}" for v in per_chain) + " |")
 
     print("\n## Identification time, four trials, warm (median of 5)\n")
     print("| preset | refine | compile+first s | warm median s |")

@@ -70,8 +70,7 @@ def _numpy_block_products(Z, lags):
 
 
 def _block_products(Z: Float[Array, "rows width"], lags: int = 3) -> Float[Array, "lags width width"]:
-    """[Z^T Z, Z[:-1]^T Z[1:], ...] for lags 0 .. ``lags - 1``: the O(T) work of the Gram
-    (and, with ``lags=1``, of refine's normal equations).
+    """[Z^T Z, Z[:-1]^T Z[1:], ...] for lags 0 .. ``lags - 1``: the O(T) work of the Gram.
 
     On the CPU backend large products go to numpy's BLAS through ``jax.pure_callback``:
     XLA's CPU float64 matrix product is 2-4x slower than OpenBLAS here (measured), and

@@ -229,6 +229,7 @@ def _lm_problem(theta0, unravel, fixed, phi0, fit, constrained, max_radius, regu
     perm = np.concatenate([where[k] for k in keys])
     fit_A = constrained and "A" in fit
     scale = w / jnp.sqrt(nvalid)  # (K, T, 1)
+    lengths = jnp.sum(w[..., 0], axis=1).astype(int)  # the mask is a prefix per experiment
     phi0_flat = jnp.concatenate([phi0[k].reshape(-1) for k in keys])
     sreg = jnp.sqrt(regularisation)
     npar = theta0.size
@@ -253,8 +254,8 @@ def _lm_problem(theta0, unravel, fixed, phi0, fit, constrained, max_radius, regu
 
     def normal_equations(theta):
         tree, mats = mats_of(theta)
-        sens = lambda x, u, y, wk: residual_gram(mats["A"], mats["B"], mats["C"], mats["D"], x, u, y, wk)  # noqa: E731
-        Gk, rd = jax.vmap(sens)(mats["x0"], Us, Ys, w[..., 0])  # Z^T Z per experiment, Z = [J r]
+        sens = lambda x, u, y, length: residual_gram(mats["A"], mats["B"], mats["C"], mats["D"], x, u, y, length)  # noqa: E731
+        Gk, rd = jax.vmap(sens)(mats["x0"], Us, Ys, lengths)  # Z^T Z per experiment, Z = [J r]
         Gk = Gk / nvalid
         rd = rd / jnp.sqrt(nvalid)
         # Assemble [shared | x0_1 .. x0_K]: experiments share A, B, C, D; each x0 acts on
@@ -299,10 +300,10 @@ def _levenberg_marquardt(theta0, unravel, fixed, phi0, fit, constrained, max_rad
     trust-region update 0.01 / 0.99 / x3.5 / x0.25 and its Cauchy termination on
     ``rtol``, ``atol`` with the max norm), but with the structure exploited:
 
-    - ``J`` comes from one blocked sensitivity pass (:mod:`locojax._sensitivity`)
+    - the sensitivities come from one blocked pass (:mod:`locojax._sensitivity`)
       instead of one forward-mode tangent per parameter through the scan;
     - ``J^T J`` and ``J^T r`` are ``Z^T Z`` of ``Z = [J r]``, formed only at accepted
-      points, with the Kronecker structure of the C and D columns used
+      points as sums of block kernels, ``J`` itself never formed
       (:func:`locojax._sensitivity.residual_gram`); a rejected step costs one simulation and a
       (parameters x parameters) Cholesky;
     - the contraction map of A enters by the chain rule on the (n^2, n^2) block of
@@ -573,17 +574,16 @@ def refine(
     **Cost:** ``solver="levenberg_marquardt"`` runs the algorithm of
     ``optimistix.LevenbergMarquardt`` (same damping, trust-region update and Cauchy
     termination) with the structure exploited: at each accepted point one blocked
-    sensitivity pass (:mod:`locojax._sensitivity`, ``T / 32`` sequential steps instead of
-    ``T``) gives ``J^T J`` and ``J^T r``, forming only the ``[A B], x0`` columns of ``J``
-    (the C, D columns are Kronecker products, handled in closed form); a rejected step
+    sensitivity pass (:mod:`locojax._sensitivity`, ``T / 16`` sequential steps instead of
+    ``T``) gives ``J^T J`` and ``J^T r`` as sums of block kernels, without forming the
+    ``(T p, P)`` Jacobian (:func:`locojax._sensitivity.residual_gram`); a rejected step
     costs one simulation and a ``P x P`` Cholesky (``P = n^2 + nm + pn + pm + Kn``
     parameters). It also stops (successfully) when a rejected step's predicted decrease
-    is below rounding of the loss. Measured (2-core CPU, ``T = 2000``): a few ms per step
-    for n = 4, p = 2 and about 6-10 ms for n = 8, p = 3; about 0.3 s per step for a
-    locomotion chain (n = 10, m = 9, p = 18, 5 x 370 samples, P = 600).
+    is below rounding of the loss. Measured (2-core CPU, ``T = 2000``): 1-2 ms per step
+    for n = 4, p = 2 and 4-6 ms for n = 8, p = 3.
     ``"gauss_newton"`` and ``"bfgs"`` use optimistix through ``locojax.simulate``
-    (forward/reverse-mode derivatives through the scan, slower). Not differentiable with
-    respect to the data (the normal equations go through a host callback on CPU).
+    (forward/reverse-mode derivatives through the scan, slower). The solve is a
+    ``lax.while_loop``: not reverse-mode differentiable.
 
     **Returns:** a :class:`RefineResult`. ``loss <= initial_loss`` always; if the
     solver's point would raise the loss or break the bound, a blend toward the start

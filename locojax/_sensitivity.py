@@ -27,12 +27,11 @@ The result equals the sample-by-sample recursion up to rounding (float64).
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
-
-from ._hankel import _block_products
+from jaxtyping import Array, Float, Int
 
 _HIGHEST = jax.lax.Precision.HIGHEST
 BLOCK = 32  # samples per block: in-block work O(T b), sequential steps T / b
+GRAM_BLOCK = 16  # residual_gram: kernel work O(b^2), block sums O(T / b) (measured best)
 
 
 def _einsum(spec, *ops):
@@ -106,69 +105,102 @@ def residual_gram(
     x0: Float[Array, " n"],
     u: Float[Array, "time m"],
     y: Float[Array, "time p"],
-    weight: Float[Array, " time"],
-    block: int = BLOCK,
+    length: Int[Array, ""] | int,
+    block: int = GRAM_BLOCK,
 ) -> tuple[Float[Array, "cols cols"], Float[Array, "time p"]]:
-    """``(Z^T Z, r)`` for ``Z = [J r]`` of the weighted residual ``r_t = weight_t (yhat_t - y_t)``:
-    ``J^T J`` in the leading block of ``Z^T Z``, ``J^T r`` in its last column, ``r^T r`` in
-    the corner.
+    r"""``(Z^T Z, r)`` for ``Z = [J r]`` of the residual ``r_t = yhat_t - y_t`` on the first
+    ``length`` samples (rows past it are zero: padding): ``J^T J`` in the leading block of
+    ``Z^T Z``, ``J^T r`` in its last column, ``r^T r`` in the corner.
 
     The columns of ``J = dr / dtheta`` are, in order, ``[A B]`` raveled row-major as one
     ``(n, n + m)`` matrix (column ``a (n + m) + c``), then ``x0`` (``n``), ``C`` (``p n``,
-    row-major), ``D`` (``p m``, row-major). Only the ``[A B], x0`` columns are formed,
-    ``(time p, n (n + m) + n)``: the ``C, D`` columns are Kronecker products
-    ``e_q (x) weight_t v_t`` (module docstring), so their Gram blocks are
-    ``I_p (x) V^T V`` and their cross terms with the rest one product with ``V``. For
-    the locomotion chains (p = 12-18 outputs) that is most of the columns; when they are
-    fewer than the formed ones (small p) the whole ``Z`` is formed and multiplied instead.
+    row-major), ``D`` (``p m``, row-major).
+
+    ``J`` itself (``time p`` rows) is never formed. In block ``j`` (rows ``t = j b + i``)
+    the ``[A B], x0`` rows are ``J_{ji} = H_i Z_j + W_{ji}`` with the block-start
+    sensitivity ``Z_j`` (``n x k``) and the in-block part
+    ``W_{ji}[:, (a, c)] = sum_{l<i} (H_{i-1-l})_{:,a} v_{jl,c}`` (module docstring), and
+    the C, D rows are ``e_q (x) v_t``. Summed over whole blocks, every product of these
+    is a product of the data with kernels that do not depend on ``j``:
+
+    .. math::
+
+        \sum_j J_j^T J_j = \sum_j Z_j^T \hat H Z_j + \sum_j (Z_j^T F_j + F_j^T Z_j)
+            + \sum_{l,l'} K_{ll'} \otimes R_{ll'},
+
+    with ``\hat H = sum_i H_i^T H_i``, ``F_j = sum_l Q_l v_{jl}^T`` (``Q_l = sum_{i>l}
+    H_i^T H_{i-1-l}``), ``K_{ll'} = sum_{i > max(l,l')} H_{i-1-l}^T H_{i-1-l'}`` and
+    ``R_{ll'} = sum_j v_{jl} v_{jl'}^T``; likewise for the C, D and ``r`` columns. That
+    costs ``O(T n k^2 / b + b^2 (n (n+m))^2)`` instead of ``O(T p k^2)`` (the locomotion
+    chains: 7x less time; n = 8, p = 3: 2x). The one block cut by ``length`` is formed
+    directly (``b p`` rows).
     """
     T = u.shape[0]
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    v, dt = n + m, A.dtype
+    nv, k = n * v, n * v + n
     b = min(block, T)
+    length = jnp.asarray(length, dtype=int)  # the default integer type
     ub, P, Ab, X, Yhat = _blocked_run(A, B, C, D, x0, u, b)
     nb = ub.shape[0]
-    wb = _blocks(weight[:, None], b)  # (nb, b, 1), zero past the end
-    r = ((Yhat - _blocks(y, b)) * wb).reshape(-1, p)  # (nb b, p)
-    V = jnp.concatenate([X, ub], axis=-1)  # v_t = [x_t; u_t]
-    H = _einsum("qa,kab->kqb", C, P)  # C A^k, k < b
-    within = _einsum("ilqa,jlc->jiqac", _toeplitz(H, b), V).reshape(nb, b, p, n * (n + m))
-    W = _einsum("lab,jlc->jabc", P[::-1], V)  # sum_l A^{b-1-l}[:, a'] v_{jb+l, c}
-    W = jnp.concatenate([W.reshape(nb, n, n * (n + m)), jnp.zeros((nb, n, n), A.dtype)], axis=-1)
+    valid = (jnp.arange(nb * b).reshape(nb, b) < length).astype(dt)  # (nb, b)
+    whole = (jnp.arange(nb) < length // b).astype(dt)[:, None, None]  # blocks inside length
+    r = (Yhat - _blocks(y, b)) * valid[..., None]  # (nb, b, p)
+    V = jnp.concatenate([X, ub], axis=-1)  # v_t = [x_t; u_t], (nb, b, v)
+    H = _einsum("qa,kab->kqb", C, P)  # C A^i, (b, p, n)
+    Tp = _toeplitz(H, b)  # Tp[i, l] = H_{i-1-l} for l < i, (b, b, p, n)
+    W = _einsum("lab,jlc->jabc", P[::-1], V)  # sum_l A^{b-1-l}[:, a'] v_{jl, c}
+    W = jnp.concatenate([W.reshape(nb, n, nv), jnp.zeros((nb, n, n), dt)], axis=-1)
 
     def step(Z, Wj):
         return jnp.dot(Ab, Z, precision=_HIGHEST) + Wj, Z
 
-    Z0 = jnp.concatenate([jnp.zeros((n, n * (n + m)), A.dtype), jnp.eye(n, dtype=A.dtype)], axis=-1)
-    _, Zs = jax.lax.scan(step, Z0, W)  # block-start sensitivities of x wrt [A B] and x0
-    cross = _einsum("iqa,jak->jiqk", H, Zs)  # (nb, b, p, n (n+m) + n)
-    JM = (cross + jnp.concatenate([within, jnp.zeros((nb, b, p, n), A.dtype)], axis=-1)) * wb[..., None]
-    k = JM.shape[-1]
-    JM = JM.reshape(nb * b, p, k)  # rows past T carry weight 0
-    Vw = (V * wb).reshape(nb * b, n + m)
-    eye_p = jnp.eye(p, dtype=A.dtype)
-    if p * (n + m) <= k:
-        # Few C, D columns (small p): one product of the whole Z = [J r] is cheaper than
-        # the handful of small products below (per-operation overhead dominates).
-        JC = _einsum("qr,ta->tqra", eye_p, Vw[:, :n]).reshape(nb * b, p, p * n)
-        JD = _einsum("qr,tc->tqrc", eye_p, Vw[:, n:]).reshape(nb * b, p, p * m)
-        Z = jnp.concatenate([JM, JC, JD, r[..., None]], axis=-1)
-        return _gram(Z.reshape(nb * b * p, -1)), r[:T]
-    G_MM = _gram(JM.reshape(nb * b * p, k))
-    G_MV = _einsum("tqk,tc->kqc", JM, Vw)  # against the [C D] columns, (k, p, n + m)
-    G_VV = jnp.dot(Vw.T, Vw, precision=_HIGHEST)
-    G_M = jnp.concatenate([G_MM, G_MV[..., :n].reshape(k, p * n), G_MV[..., n:].reshape(k, p * m)], axis=1)
-    G_C = jnp.concatenate([jnp.kron(eye_p, G_VV[:n, :n]), jnp.kron(eye_p, G_VV[:n, n:])], axis=1)
-    G_D = jnp.concatenate([jnp.kron(eye_p, G_VV[n:, :n]), jnp.kron(eye_p, G_VV[n:, n:])], axis=1)
-    g_V = jnp.dot(r.T, Vw, precision=_HIGHEST)  # (p, n + m): sum_t r_tq weight_t v_t
-    g = jnp.concatenate([_einsum("tqk,tq->k", JM, r), g_V[:, :n].reshape(-1), g_V[:, n:].reshape(-1)])
-    # rows [A B], x0 (G_M), then C and D (their cross terms with [A B], x0: G_M's transpose)
-    G = jnp.concatenate([G_M, jnp.concatenate([G_M[:, k:].T, jnp.concatenate([G_C, G_D], axis=0)], axis=1)], axis=0)
-    rr = jnp.sum(r**2)
+    Z0 = jnp.concatenate([jnp.zeros((n, nv), dt), jnp.eye(n, dtype=dt)], axis=-1)
+    _, Zs = jax.lax.scan(step, Z0, W)  # block-start sensitivities of x wrt [A B], x0: (nb, n, k)
+    Zt = Zs.reshape(nb * n, k).T
+
+    # Whole blocks, by the j-independent kernels (docstring).
+    Vw, rw = V * whole, r * whole
+    R = _dot(Vw.reshape(nb, b * v).T, V.reshape(nb, b * v)).reshape(b, v, b, v)
+    Q = _einsum("iqx,ilqa->lxa", H, Tp)
+    K = _einsum("ilqa,imqb->lmab", Tp, Tp)
+    G_ZZ = _dot(Zt, _einsum("ab,jbk->jak", _einsum("iqa,iqb->ab", H, H), Zs * whole).reshape(nb * n, k))
+    G_ZW = jnp.pad(_dot(Zt, _einsum("lxa,jlc->jxac", Q, Vw).reshape(nb * n, nv)), ((0, 0), (0, n)))
+    G_WW = jnp.pad(_einsum("lmab,lcmd->acbd", K, R).reshape(nv, nv), ((0, n), (0, n)))
+    G_JJ = G_ZZ + G_ZW + G_ZW.T + G_WW
+    G_Jv = _dot(Zt, _einsum("iqx,jic->jxqc", H, Vw).reshape(nb * n, p * v)).reshape(k, p, v)
+    G_Jv = G_Jv + jnp.pad(_einsum("ilqa,ldic->adqc", Tp, R).reshape(nv, p, v), ((0, n), (0, 0), (0, 0)))
+    G_vv = _dot(Vw.reshape(-1, v).T, V.reshape(-1, v))
+    g_J = _dot(Zt, _einsum("iqx,jiq->jx", H, rw).reshape(nb * n))
+    g_J = g_J + jnp.pad(_einsum("jla,jlc->ac", _einsum("ilqa,jiq->jla", Tp, rw), V).reshape(nv), (0, n))
+    g_v = _einsum("jiq,jic->qc", rw, V)
+    rr = jnp.sum(rw**2)
+
+    # The block cut by length (none when length is a multiple of b), formed directly.
+    jc = jnp.minimum(length // b, nb - 1)
+    cut = lambda x: jax.lax.dynamic_index_in_dim(x, jc, keepdims=False)  # noqa: E731
+    wc = cut(valid) * (1 - cut(whole[:, 0, 0]))
+    Vc, rc = cut(V), cut(r) * wc[:, None]
+    Jc = _einsum("iqa,ak->iqk", H, cut(Zs)) + jnp.pad(_einsum("ilqa,lc->iqac", Tp, Vc).reshape(b, p, nv), ((0, 0), (0, 0), (0, n)))
+    Jc, Vc = Jc * wc[:, None, None], Vc * wc[:, None]
+    G_JJ = G_JJ + _einsum("iqk,iql->kl", Jc, Jc)
+    G_Jv = G_Jv + _einsum("iqk,ic->kqc", Jc, Vc)
+    G_vv = G_vv + _dot(Vc.T, Vc)
+    g_J = g_J + _einsum("iqk,iq->k", Jc, rc)
+    g_v = g_v + _dot(rc.T, Vc)
+    rr = rr + jnp.sum(rc**2)
+
+    # Assemble [[A B], x0 | C | D | r]: the C, D columns are e_q (x) v_t, so their Gram
+    # blocks are I_p (x) (v v^T) blocks and their cross terms with J are G_Jv's.
+    eye_p = jnp.eye(p, dtype=dt)
+    G_J = jnp.concatenate([G_JJ, G_Jv[..., :n].reshape(k, p * n), G_Jv[..., n:].reshape(k, p * m)], axis=1)
+    G_C = jnp.concatenate([jnp.kron(eye_p, G_vv[:n, :n]), jnp.kron(eye_p, G_vv[:n, n:])], axis=1)
+    G_D = jnp.concatenate([jnp.kron(eye_p, G_vv[n:, :n]), jnp.kron(eye_p, G_vv[n:, n:])], axis=1)
+    G = jnp.concatenate([G_J, jnp.concatenate([G_J[:, k:].T, jnp.concatenate([G_C, G_D], axis=0)], axis=1)], axis=0)
+    g = jnp.concatenate([g_J, g_v[:, :n].reshape(-1), g_v[:, n:].reshape(-1)])
     ZtZ = jnp.concatenate([jnp.concatenate([G, g[:, None]], axis=1), jnp.concatenate([g, rr[None]])[None, :]], axis=0)
-    return ZtZ, r[:T]
+    return ZtZ, r.reshape(-1, p)[:T]
 
 
-def _gram(Z: Float[Array, "rows cols"]) -> Float[Array, "cols cols"]:
-    """Z^T Z, by numpy's BLAS on the CPU (``_hankel._block_products``: XLA's CPU float64
-    product is 2-4x slower there). Not differentiable; the normal equations need not be."""
-    return _block_products(Z, 1)[0]
+def _dot(a, b):
+    return jnp.dot(a, b, precision=_HIGHEST)

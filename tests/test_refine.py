@@ -295,7 +295,7 @@ def test_blocked_sensitivities_match_jacfwd_of_simulate_with_padding():
         expected = jnp.concatenate(
             [jM, jx, jC.reshape(T * N_OUT, -1), jD.reshape(T * N_OUT, -1), resid(A, B, C, D, x0)[:, None]], axis=1
         )
-        got, r = jax.jit(_sensitivity.residual_gram, static_argnums=8)(A, B, C, D, x0, u, y, wgt, 16)
+        got, r = jax.jit(_sensitivity.residual_gram, static_argnums=8)(A, B, C, D, x0, u, y, L, 16)
         ref = expected.T @ expected
         assert got.shape == ref.shape
         np.testing.assert_allclose(np.asarray(got), np.asarray(ref), rtol=1e-10, atol=1e-10 * float(jnp.max(jnp.abs(ref))))
@@ -345,18 +345,25 @@ def test_lm_normal_equations_match_jacfwd_of_the_residuals():
     np.testing.assert_allclose(np.asarray(g), np.asarray(J.T @ r_ref), rtol=1e-9, atol=1e-11 * scale)
 
 
-@pytest.mark.parametrize("n,m,p", [(4, 2, 3), (2, 1, 6)])  # whole-Z path, Kronecker path
-def test_residual_gram_both_paths_match_jacfwd(n, m, p):
-    """residual_gram forms Z = [J r] whole when the C, D columns are few, and handles them
-    in closed form when they are many (p (n + m) > n (n + m) + n): both against jax.jacfwd
-    of locojax.simulate, with a masked padded tail."""
+@pytest.mark.parametrize(
+    "n,m,p,T,L,block",
+    [
+        (4, 2, 3, 45, 37, 8),  # few outputs, length cut inside a block
+        (2, 1, 6, 45, 37, 8),  # many outputs (C, D columns dominate)
+        (3, 2, 2, 48, 32, 16),  # length a multiple of the block: no cut block
+        (3, 2, 2, 48, 48, 16),  # no padding
+        (3, 1, 4, 40, 5, 16),  # shorter than one block
+    ],
+)
+def test_residual_gram_matches_jacfwd(n, m, p, T, L, block):
+    """residual_gram's block-kernel sums (J never formed) against Z^T Z of Z = [J r] from
+    jax.jacfwd of locojax.simulate, for padded records cut anywhere relative to the block."""
     from locojax import _sensitivity
 
-    rng = np.random.default_rng(61 + p)
+    rng = np.random.default_rng(61 + p + L)
     A = jnp.asarray(0.9 * np.linalg.qr(rng.standard_normal((n, n)))[0])
     B, C, D = (jnp.asarray(rng.standard_normal(s)) for s in ((n, m), (p, n), (p, m)))
     x0 = jnp.asarray(rng.standard_normal(n))
-    T, L = 45, 37
     u = jnp.asarray(rng.standard_normal((T, m)))
     y = jnp.asarray(rng.standard_normal((T, p)))
     wgt = jnp.asarray((np.arange(T) < L).astype(float))
@@ -368,7 +375,7 @@ def test_residual_gram_both_paths_match_jacfwd(n, m, p):
     jA, jB, jC, jD, jx = jax.jacfwd(resid, argnums=(0, 1, 2, 3, 4))(A, B, C, D, x0)
     jM = jnp.concatenate([jA, jB], axis=-1).reshape(T * p, -1)
     Z = jnp.concatenate([jM, jx, jC.reshape(T * p, -1), jD.reshape(T * p, -1), resid(A, B, C, D, x0)[:, None]], axis=1)
-    got, r = jax.jit(_sensitivity.residual_gram, static_argnums=8)(A, B, C, D, x0, u, y, wgt, 8)
+    got, r = jax.jit(_sensitivity.residual_gram, static_argnums=8)(A, B, C, D, x0, u, y, L, block)
     ref = Z.T @ Z
     np.testing.assert_allclose(np.asarray(got), np.asarray(ref), rtol=1e-10, atol=1e-10 * float(jnp.max(jnp.abs(ref))))
     np.testing.assert_allclose(np.asarray(r).reshape(-1), np.asarray(Z[:, -1]), rtol=1e-10, atol=1e-12)
