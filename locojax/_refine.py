@@ -293,7 +293,7 @@ def _lm_normal_equations(theta, unravel, fixed, phi0, fit, constrained, max_radi
     return normal_equations(theta)
 
 
-def _levenberg_marquardt(theta0, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid, max_steps, rtol, atol):
+def _levenberg_marquardt(theta0, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid, max_steps, rtol, atol, ftol):
     r"""Levenberg-Marquardt on the residuals of :func:`refine`, step for step the
     algorithm of ``optimistix.LevenbergMarquardt`` (damped normal equations
     ``(J^T J + \lambda I) p = J^T r`` with ``\lambda = 1 / step_size``, its classical
@@ -308,8 +308,10 @@ def _levenberg_marquardt(theta0, unravel, fixed, phi0, fit, constrained, max_rad
       (parameters x parameters) Cholesky;
     - the contraction map of A enters by the chain rule on the (n^2, n^2) block of
       the normal equations, not on the tall Jacobian;
-    - one extra successful stop: a rejected step whose predicted decrease is below
-      10 eps times the loss (no step can lower it measurably).
+    - two extra successful stops: MINPACK's ``ftol`` test (an accepted step whose
+      actual and predicted relative decreases of the loss are both at most ``ftol``, the
+      actual one at most twice the predicted), and a rejected step whose predicted decrease is below 10 eps times the loss
+      (no step can lower it measurably).
     """
     residual, normal_equations = _lm_problem(theta0, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid)
     dtype, npar = theta0.dtype, theta0.size
@@ -341,7 +343,10 @@ def _levenberg_marquardt(theta0, unravel, fixed, phi0, fit, constrained, max_rad
             r_new, G_new, g_new = normal_equations(y_eval)
             y_conv = jnp.max(jnp.abs(d) / (atol + rtol * jnp.abs(y_eval))) < 1
             f_conv = jnp.max(jnp.abs(r_new - r) / (atol + rtol * jnp.abs(r_new))) < 1
-            return y_eval, r_new, G_new, g_new, y_conv & f_conv
+            # MINPACK (lmder) ftol test, relative to the loss before the step
+            f_old = 0.5 * jnp.sum(r**2)
+            small = (jnp.abs(f_diff) <= ftol * f_old) & (-predicted <= ftol * f_old) & (-f_diff <= -2.0 * predicted)
+            return y_eval, r_new, G_new, g_new, (y_conv & f_conv) | (small & jnp.invert(first))
 
         def rejected(_):
             return y, r, G, g, jnp.array(False)
@@ -370,7 +375,7 @@ def _levenberg_marquardt(theta0, unravel, fixed, phi0, fit, constrained, max_rad
 
 
 @eqx.filter_jit
-def _refine_jit(model, U, Y, mask, x0, max_radius, regularisation, fit, constrained, normalise, solver, max_steps, rtol, atol, throw):
+def _refine_jit(model, U, Y, mask, x0, max_radius, regularisation, fit, constrained, normalise, solver, max_steps, rtol, atol, ftol, throw):
     dtype = jnp.float64
     A0, B0, C0, D0 = (jnp.asarray(getattr(model, k), dtype) for k in ("A", "B", "C", "D"))
     n = A0.shape[0]
@@ -448,7 +453,7 @@ def _refine_jit(model, U, Y, mask, x0, max_radius, regularisation, fit, constrai
 
     if solver == "levenberg_marquardt":
         sol = _levenberg_marquardt(
-            theta0, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid, max_steps, rtol, atol
+            theta0, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid, max_steps, rtol, atol, ftol
         )
     elif solver == "gauss_newton":
         # The state-basis gauge makes the Jacobian rank deficient: SVD gives the minimum-norm step.
@@ -482,17 +487,26 @@ def _refine_jit(model, U, Y, mask, x0, max_radius, regularisation, fit, constrai
             ok = ok & (StateSpace(jnp.where(jnp.isfinite(ss.A), ss.A, 0.0), ss.B, ss.C, ss.D).spectral_radius() <= bound)
         return ss, x, loss, ok
 
+    # The largest alpha whose candidate is feasible, tried in turn (usually the first);
+    # alpha = 0 is the start itself, always feasible.
     alphas = jnp.asarray(_ALPHAS, dtype)
-    models, xs, losses, oks = jax.vmap(candidate)(alphas)
-    oks = oks.at[-1].set(True)  # alpha = 0 is the start itself
-    pick = jnp.argmax(oks)  # first (largest) feasible alpha
-    take = lambda leaf: leaf[pick]  # noqa: E731
-    model_out, x_out = jax.tree_util.tree_map(take, models), xs[pick]
+    model0, x_start = to_original(realise(theta0))
+
+    def try_next(carry):
+        i, _, best = carry
+        ss, x, loss, ok = candidate(alphas[i])
+        best = jax.tree_util.tree_map(lambda new, old: jnp.where(ok, new, old), (ss, x, loss, i), best)
+        return i + 1, ok, best
+
+    last = len(_ALPHAS) - 1
+    start = (model0, x_start, loss0, jnp.asarray(last))
+    *_, (model_out, x_out, loss_out, pick) = jax.lax.while_loop(
+        lambda c: (c[0] < last) & jnp.invert(c[1]), try_next, (jnp.asarray(0), jnp.asarray(False), start)
+    )
     # Fixed parts are returned bit-for-bit (no basis round trip).
     model_out = StateSpace(
         *(model_out_k if k in fit else getattr(model, k) for k, model_out_k in zip("ABCD", (model_out.A, model_out.B, model_out.C, model_out.D)))
     )
-    loss_out = jnp.where(pick == len(_ALPHAS) - 1, loss0, losses[pick])
 
     result = sol.result
     start_ok = (rho0 <= bound) | jnp.asarray("A" not in fit)
@@ -535,6 +549,7 @@ def refine(
     max_steps: int = 200,
     rtol: float = 1e-6,
     atol: float = 1e-9,
+    ftol: float = 1e-8,
     throw: bool = True,
 ) -> RefineResult:
     r"""Refine ``model`` by minimising its simulation (output) error on ``(u, y)``.
@@ -564,7 +579,11 @@ def refine(
     - ``normalise``: scale signals per channel by their standard deviation (also weights
       the loss per output channel, so it reads like summed ``1 - VAF``).
     - ``solver``: ``"levenberg_marquardt"`` (default), ``"gauss_newton"`` or ``"bfgs"``.
-    - ``max_steps``, ``rtol``, ``atol``: solver limits and tolerances.
+    - ``max_steps``, ``rtol``, ``atol``: solver limits and tolerances (optimistix's
+      Cauchy termination: every parameter and residual changes by less than
+      ``atol + rtol |value|``).
+    - ``ftol``: Levenberg-Marquardt also stops when an accepted step lowers the loss by at
+      most ``ftol`` relative and predicted no more (MINPACK's test); 0 disables it.
     - ``throw``: raise if the solve fails (e.g. ``max_steps`` reached); with ``False``
       the best safe iterate is returned and ``result.result`` says what happened.
       When the unconstrained optimum lies outside ``max_radius`` the parametrisation
@@ -607,6 +626,8 @@ def refine(
         raise ValueError(f"refine: max_steps must be a positive int, got {max_steps!r}")
     if max_radius is not None and not (0.0 < float(max_radius)):
         raise ValueError(f"refine: max_radius must be positive or None, got {max_radius!r}")
+    if not (float(ftol) >= 0.0 and np.isfinite(float(ftol))):
+        raise ValueError(f"refine: ftol must be a finite number >= 0, got {ftol!r}")
     if float(regularisation) < 0.0 or not np.isfinite(float(regularisation)):
         raise ValueError(f"refine: regularisation must be a finite number >= 0, got {regularisation!r}")
     U, Y, mask, x0 = _prepare(model, u, y, x0)
@@ -634,5 +655,6 @@ def refine(
         max_steps,
         float(rtol),
         float(atol),
+        float(ftol),
         bool(throw),
     )

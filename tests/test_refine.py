@@ -216,6 +216,17 @@ def test_gauss_newton_reaches_the_same_optimum(fitted):
     assert _rho(res.model) <= 0.999
 
 
+def test_ftol_stop_ends_no_later_at_the_same_loss(fitted):
+    """MINPACK's ftol test only cuts the tail where the loss no longer moves: against the
+    Cauchy test alone (ftol=0) it takes no more steps and ends within 1e-7 of its loss."""
+    cauchy = locojax.refine(fitted["start"], fitted["u"], fitted["y"], ftol=0.0, throw=False)
+    res = fitted["res"]
+    assert res.result == optx.RESULTS.successful
+    assert cauchy.result == optx.RESULTS.successful
+    assert int(res.steps) <= int(cauchy.steps)
+    np.testing.assert_allclose(float(res.loss), float(cauchy.loss), rtol=1e-7)
+
+
 def test_failed_solve_raises_unless_throw_false(fitted):
     # (BFGS here also exercises that solver path; 3 steps cannot converge.)
     with pytest.raises(Exception, match="did not converge"):
@@ -241,6 +252,8 @@ def test_bad_inputs_raise_value_errors_naming_the_argument(fitted):
         locojax.refine(start, u, y, fit=("A", "E"))
     with pytest.raises(ValueError, match="solver must be"):
         locojax.refine(start, u, y, solver="adam")
+    with pytest.raises(ValueError, match="ftol must be"):
+        locojax.refine(start, u, y, ftol=-1.0)
     unstable = locojax.StateSpace(1.1 * np.eye(N_STATES), start.B, start.C, start.D)
     with pytest.raises(ValueError, match="max_radius"):
         locojax.refine(unstable, u, y)
