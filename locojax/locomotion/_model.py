@@ -552,7 +552,8 @@ def _neck_columns(spec) -> tuple[int, int]:
 #: ``regularisation``, in normalised units): five short trials are few data for an
 #: output-error fit of every entry of A, B, C, D. Chosen on leave-one-out folds of
 #: subject 07 (so mildly optimistic): 1e-2 over-fits (07_08: 71.2 % -> 69.6 % held out),
-#: 1 gives 74.7 % -> 76.0 % mean held-out VAF over the six folds, 10 pulls back too hard.
+#: 1 gives 74.9 % -> 75.6 % mean held-out VAF over the six folds (76.0 % when chosen), 10
+#: pulls back too hard.
 REFINE_REGULARISATION = 1.0
 
 
