@@ -555,6 +555,12 @@ def _neck_columns(spec) -> tuple[int, int]:
 #: 1 gives 74.9 % -> 75.6 % mean held-out VAF over the six folds (76.0 % when chosen), 10
 #: pulls back too hard.
 REFINE_REGULARISATION = 1.0
+#: Levenberg-Marquardt steps per chain. The chains' output-error fits are large-residual
+#: problems on which Gauss-Newton curvature converges slowly: at 200 steps they are still
+#: creeping down, and stopping early regularises. Held-out mean VAF over the six folds
+#: (chosen on them, so mildly optimistic): 10 steps 76.2 %, 15 76.5 %, 25 76.6 %,
+#: 50 76.3 %, 100 76.8 %, 200 75.6 %; 25 keeps the plateau at an eighth of the time.
+REFINE_MAX_STEPS = 25
 
 
 def _refine_block(b: Block, us, ys, x0s, max_radius):
@@ -568,7 +574,14 @@ def _refine_block(b: Block, us, ys, x0s, max_radius):
     u = [b.normalise(jnp.asarray(x)) for x in us]
     y = [jnp.asarray(x) - b.y_mean[None, :] for x in ys]
     res = refine(
-        b.model, u, y, x0=jnp.stack(x0s), max_radius=max_radius, regularisation=REFINE_REGULARISATION, throw=False
+        b.model,
+        u,
+        y,
+        x0=jnp.stack(x0s),
+        max_radius=max_radius,
+        regularisation=REFINE_REGULARISATION,
+        max_steps=REFINE_MAX_STEPS,
+        throw=False,
     )
     return eqx.tree_at(lambda blk: (blk.model, blk.x0), b, (res.model, res.x0[0])), list(res.x0)
 
