@@ -310,8 +310,8 @@ def _levenberg_marquardt(theta0, unravel, fixed, phi0, fit, constrained, max_rad
       the normal equations, not on the tall Jacobian;
     - two extra successful stops: MINPACK's ``ftol`` test (an accepted step whose
       actual and predicted relative decreases of the loss are both at most ``ftol``, the
-      actual one at most twice the predicted), and a rejected step whose predicted decrease is below 10 eps times the loss
-      (no step can lower it measurably).
+      actual one at most twice the predicted), and a rejected step whose predicted
+      decrease is below 10 eps times the loss (no step can lower it measurably).
     """
     residual, normal_equations = _lm_problem(theta0, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid)
     dtype, npar = theta0.dtype, theta0.size
