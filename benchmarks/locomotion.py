@@ -16,10 +16,11 @@ with and without the constraint (issue 3's question on the locomotion chains).
 ``--ceiling`` asks how much of the recorded joint angles a stride phase can explain at
 all: per chain, the joint angles are regressed (least squares, no dynamics) on
 [1, cos k phi, sin k phi], k = 1..harmonics, with phi the path's stride phase
-(``gait_phase``, as the heading preset uses), scored like ``evaluate`` (VAF after the
-first 0.5 s). "in-sample" fits each trial's own coefficients: the best any model driven
-by that phase alone can do on the trial. "leave-one-out" fits them on the other five
-trials: a static map from phase to pose.
+(``gait_phase``, as the heading preset uses), alone and with extra path features
+(speed; the zig-zag about the main path and its rate; the vertical bob's phase), scored
+like ``evaluate`` (VAF after the first 0.5 s). "in-sample" fits each trial's own
+coefficients: the best any model driven by those features alone can do on the trial.
+"leave-one-out" fits them on the other five trials: a static map from path to pose.
 
 The data used in this project was obtained from mocap.cs.cmu.edu. The database was
 created with funding from NSF EIA-0196217.
@@ -59,16 +60,40 @@ def loo(motions, names, preset, refine):
     return rows
 
 
-def phase_ceiling(motions, harmonics=(3, 6, 10), fit_seconds=0.5):
-    """Rows (harmonics, kind, per-chain VAF list, mean) of the static phase regressions."""
+def _feature_sets(trials):
+    """Named static regressors per trial: stride-phase harmonics, alone and with extras
+    that a path also gives (speed, the zig-zag and its rate, the vertical bob's phase)."""
+    fps = trials[0].fps
+    sway = [np.asarray(_to_heading_frame(t.full - t.main, t.psi)) for t in trials]
+    phases = [np.asarray(gait_phase(z[:, 1], fps)) for z in sway]
+    speeds = [np.linalg.norm(np.gradient(t.main[:, [0, 2]], axis=0), axis=1) * fps for t in trials]
+    mu, sd = np.mean(np.concatenate(speeds)), np.std(np.concatenate(speeds))
+
+    def harmonics(i, h):
+        return [np.ones((len(phases[i]), 1)), np.asarray(phase_features(phases[i], h))]
+
+    def zigzag(i):
+        z = sway[i] - sway[i].mean(axis=0)
+        return [z, np.gradient(z, axis=0) * fps]
+
+    def bob(i):  # the pelvis rises and falls twice per stride
+        return [np.asarray(phase_features(gait_phase(sway[i][:, 2], fps, (1.0, 4.0)), 2))]
+
+    sets = {f"{h} harmonics": lambda i, h=h: harmonics(i, h) for h in (3, 6, 10)}
+    sets["3 harmonics + speed"] = lambda i: harmonics(i, 3) + [((speeds[i] - mu) / sd)[:, None]]
+    sets["3 harmonics + zig-zag and its rate"] = lambda i: harmonics(i, 3) + zigzag(i)
+    sets["3 harmonics + vertical-bob phase"] = lambda i: harmonics(i, 3) + bob(i)
+    return {name: [np.concatenate(make(i), axis=1) for i in range(len(trials))] for name, make in sets.items()}
+
+
+def phase_ceiling(motions, fit_seconds=0.5):
+    """Rows (features, fit, per-chain VAF, mean) of static least-squares regressions of
+    each chain's joint angles on path-derived features (no dynamics)."""
     spec = _chains.detect_chain_spec(motions[0].skeleton)
     trials = [_trial(m, spec) for m in motions]
-    fps = trials[0].fps
-    n_fit = int(round(fit_seconds * fps))
-    phases = [np.asarray(gait_phase(np.asarray(_to_heading_frame(t.full - t.main, t.psi))[:, 1], fps)) for t in trials]
+    n_fit = int(round(fit_seconds * trials[0].fps))
     rows = []
-    for h in harmonics:
-        F = [np.concatenate([np.ones((len(p), 1)), np.asarray(phase_features(p, h))], axis=1) for p in phases]
+    for name, F in _feature_sets(trials).items():
         vaf = {"in-sample": np.zeros((len(trials), 5)), "leave-one-out": np.zeros((len(trials), 5))}
         for k in range(5):
             for i, t in enumerate(trials):
@@ -80,7 +105,7 @@ def phase_ceiling(motions, harmonics=(3, 6, 10), fit_seconds=0.5):
                     np.concatenate([F[j] for j in others]), np.concatenate([trials[j].chains[k] for j in others]), rcond=None
                 )[0]
                 vaf["leave-one-out"][i, k] = chain_vaf(y[n_fit:], (F[i] @ coef)[n_fit:])
-        rows += [(h, kind, v.mean(axis=0), float(v.mean())) for kind, v in vaf.items()]
+        rows += [(name, kind, v.mean(axis=0), float(v.mean())) for kind, v in vaf.items()]
     return rows
 
 
@@ -125,11 +150,11 @@ def main(argv=None):
         print(f"|  | per held-out trial: {per_trial} |||||||||")
 
     if args.ceiling:
-        print("\n## What the stride phase alone explains (static regression on phase harmonics, VAF %)\n")
-        print("| harmonics | fit | mean VAF | S1 | S2 | S3 | S4 | S5 |")
+        print("\n## What path features explain without dynamics (static least squares, VAF %)\n")
+        print("| features | fit | mean VAF | S1 | S2 | S3 | S4 | S5 |")
         print("|---|---|---|---|---|---|---|---|")
-        for h, kind, per_chain, mean in phase_ceiling(motions):
-            print(f"| {h} | {kind} | {mean:.1f} | " + " | ".join(f"{v:.1f}" for v in per_chain) + " |")
+        for name, kind, per_chain, mean in phase_ceiling(motions):
+            print(f"| {name} | {kind} | {mean:.1f} | " + " | ".join(f"{v:.1f}" for v in per_chain) + " |")
 
     print("\n## Identification time, four trials, warm (median of 5)\n")
     print("| preset | refine | compile+first s | warm median s |")
