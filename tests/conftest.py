@@ -4,6 +4,9 @@ import pathlib
 # OpenBLAS threads fight XLA's on a small machine: LAPACK calls (Cholesky, QR, SVD) ran up
 # to ~300x slower under load with the default thread count. Set before numpy loads.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# The CLI's persistent compilation cache stays off in-process: tests must not write to
+# the user's cache or depend on it (test_cli checks the cache in a subprocess).
+os.environ["LOCOJAX_NO_CACHE"] = "1"
 
 import jax  # noqa: E402
 import pytest

@@ -150,3 +150,27 @@ def test_atomic_helpers(tmp_path):
     with pytest.raises(FileNotFoundError):
         with atomic_path(tmp_path / "no" / "c"):
             pass
+
+
+def test_persistent_compilation_cache(tmp_path):
+    """The CLI turns on JAX's persistent compilation cache under $XDG_CACHE_HOME, keeps a
+    directory the user set, and stays off with LOCOJAX_NO_CACHE=1 (fresh interpreters:
+    the setting is process-global)."""
+    import os
+    import subprocess
+    import sys
+
+    probe = "import jax; from locojax.cli import _enable_compilation_cache as e; e(); print(jax.config.jax_compilation_cache_dir)"
+
+    def run(**env):
+        base = {k: v for k, v in os.environ.items() if k not in ("LOCOJAX_NO_CACHE", "JAX_COMPILATION_CACHE_DIR")}
+        out = subprocess.run([sys.executable, "-c", probe], env={**base, **env}, capture_output=True, text=True, check=True)
+        return out.stdout.strip()
+
+    cache = tmp_path / "xdg"
+    assert run(XDG_CACHE_HOME=str(cache)) == str(cache / "locojax" / "jax")
+    assert (cache / "locojax" / "jax").is_dir()
+    own = tmp_path / "mine"
+    assert run(XDG_CACHE_HOME=str(cache), JAX_COMPILATION_CACHE_DIR=str(own)) == str(own)
+    assert run(XDG_CACHE_HOME=str(tmp_path / "off"), LOCOJAX_NO_CACHE="1") == "None"
+    assert not (tmp_path / "off").exists()
