@@ -128,7 +128,7 @@ def residual_gram(
         \sum_j J_j^T J_j = \sum_j Z_j^T \hat H Z_j + \sum_j (Z_j^T F_j + F_j^T Z_j)
             + \sum_{l,l'} K_{ll'} \otimes R_{ll'},
 
-    with ``\hat H = sum_i H_i^T H_i``, ``F_j = sum_l Q_l v_{jl}^T`` (``Q_l = sum_{i>l}
+    with ``\hat H = sum_i H_i^T H_i``, ``F_j = sum_l Q_l (x) v_{jl}^T`` (``Q_l = sum_{i>l}
     H_i^T H_{i-1-l}``), ``K_{ll'} = sum_{i > max(l,l')} H_{i-1-l}^T H_{i-1-l'}`` and
     ``R_{ll'} = sum_j v_{jl} v_{jl'}^T``; likewise for the C, D and ``r`` columns. That
     costs ``O(T n k^2 / b + b^2 (n (n+m))^2)`` instead of ``O(T p k^2)`` (the locomotion
