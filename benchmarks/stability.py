@@ -239,7 +239,7 @@ def main():
     def loco(solver):
         return lambda X, Y, r: np.asarray(locojax.stable_lstsq(X, Y, r, solver=solver).A)
 
-    methods = {"locojax fista (default)": loco("fista"), "locojax jaxopt": loco("jaxopt"),
+    methods = {"locojax sqp (default)": loco("sqp"), "locojax fista": loco("fista"), "locojax jaxopt": loco("jaxopt"),
                "eigenvalue clipping": eig_clip, "constraint generation": constraint_generation,
                "SOC (Mamakoukas 2020)": soc}
     if not a.no_lmi:
@@ -249,7 +249,7 @@ def main():
         probs = make_problems(a.count, family=family)
         print(f"\n== family '{family}': {len(probs)} problems (n=10, m=p=2, N=120, X {probs[0][0].shape}) "
               f"generated in {time.perf_counter() - t0:.1f} s")
-        for solver in ("fista", "jaxopt"):
+        for solver in ("sqp", "fista", "jaxopt"):
             t = time.perf_counter()
             locojax.stable_lstsq(probs[0][0], probs[0][1], 1.0, solver=solver).A.block_until_ready()
             print(f"locojax {solver} compile (first call at this shape): {time.perf_counter() - t:.2f} s")
@@ -271,9 +271,9 @@ def main():
             t_loco = rows[0][3]
             print(f"\n[{family}] bound r = {r}: relative increase of ||X A - Y||^2 over least squares, "
                   f"{len(probs)} problems")
-            print(f"{'method':24s} {'median %':>9s} {'max %':>9s} {'time/problem':>13s} {'vs fista':>8s} {'max rho':>9s}")
+            print(f"{'method':24s} {'median %':>9s} {'max %':>9s} {'time/problem':>13s} {'vs sqp':>8s} {'max rho':>9s}")
             for name, med, mx, tm, w in rows:
-                print(f"{name:24s} {med:9.3f} {mx:9.3f} {tm * 1e3:10.2f} ms {tm / t_loco:7.1f}x {w:9.6f}")
+                print(f"{name:24s} {med:9.4f} {mx:9.4f} {tm * 1e3:10.2f} ms {tm / t_loco:7.1f}x {w:9.6f}")
 
 
 if __name__ == "__main__":

@@ -21,32 +21,48 @@ Algorithm.
 1. X = Q R; all work is on n x n matrices (||X A - Y||^2 = ||R A - Z||^2 + const).
 2. A_ls by least squares; if rho(A_ls) < r (1 - 1e-6) it is returned unchanged, with the
    Stein certificate P = sum_k (A_ls/r)^k (A_ls^T/r)^k.
-3. Otherwise SOC's start (Mamakoukas et al. 2020): S = I, B = A_ls with its singular
-   values clipped at r (1 - 1e-6) (its Euclidean projection onto the ball).
-4. Accelerated projected gradient jointly on (S, B) (FISTA momentum, backtracking,
-   function-value restart; hand-written gradients), B projected by singular-value
-   clipping, until a step lowers the residual by less than 1e-7 (relative) or after
-   1000 steps. Every iterate is feasible and certified by P = S^-1 S^-T.
-5. Certified polish: from that A, move straight towards A_ls while rho < r (1 - 1e-6)^2
-   (bisection). The residual is convex in A, so it can only drop along the segment;
-   the point reached is certified by its own Stein solution. This is the final step
-   SOC takes unchecked (which the issue notes forfeits the certificate); here it is
-   taken only as far as a certificate exists, and that certificate is checked.
-6. The result is the best *certified* candidate among the polished point, the
-   projected-gradient point, eigenvalue clipping of A_ls and A_ls scaled onto the
-   bound (the last two with Stein certificates): never worse than either cheap method.
+3. Otherwise (``solver="sqp"``, the default) sequential quadratic programming on the
+   eigenvalue moduli: min f(A) s.t. |lambda_i(A)| <= r for the eigenvalues near the
+   bound. f is quadratic with the known Hessian (X^T X) (x) I, and d|lambda_i| =
+   <C_i, dA> with C_i from the right and left eigenvectors (first-order perturbation of
+   a simple eigenvalue), so each step is a QP with a handful of linear constraints,
+   solved in closed form through its small dual (:func:`_sqp`). It starts from A_ls
+   with its outside eigenvalues pulled onto the bound; each step is followed by a
+   restoration onto the bound (second-order correction) and accepted along a
+   backtracking line search only if the residual does not rise and rho stays inside,
+   so every iterate is feasible. It stops at a first-order KKT point, typically in
+   2-10 steps (Nocedal & Wright 2006, ch. 18).
+4. Where SQP does not converge (the constrained optimum has colliding eigenvalues on
+   the bound, where the moduli are not differentiable; on benchmarks/stability.py's
+   PO-MOESP shift equations this did not happen in 200 problems), the Lyapunov
+   formulation takes over: A = S^{-1} B S with ||B||_2 <= r, SOC's start (Mamakoukas
+   et al. 2020: S = I, B = A_ls with its singular values clipped), and accelerated
+   projected gradient jointly on (S, B) (FISTA momentum, backtracking, function-value
+   restart; hand-written gradients), B projected by singular-value clipping, until a
+   step lowers the residual by less than 1e-7 (relative) or after 1000 steps. Every
+   iterate is feasible and certified by P = S^-1 S^-T.
+5. Certified polish of the projected-gradient point: move straight towards A_ls while
+   rho < r (1 - 1e-6)^2 (bisection). The residual is convex in A, so it can only drop
+   along the segment; the point reached is certified by its own Stein solution. This is
+   the final step SOC takes unchecked (which the issue notes forfeits the certificate);
+   here it is taken only as far as a certificate exists, and that certificate is checked.
+6. The result is the best *certified* candidate among the SQP point, the
+   projected-gradient point and its polish, eigenvalue clipping of A_ls and A_ls scaled
+   onto the bound (all but the projected-gradient point with Stein certificates): never
+   worse than either cheap method.
 The margin 1e-6 keeps r^2 P - A P A^T safely positive definite in float64; it costs
 about 2e-6 relative residual, so rho(A) < r strictly even for r = 1.
 
-Solvers (``solver=``). "fista" (default): step 4 as written here. "jaxopt": the same
-problem, objective, start and projection handed to jaxopt.ProjectedGradient (FISTA
+Solvers (``solver=``). "sqp" (default): steps 3-6. "fista": steps 4-6 alone, the
+projected gradient on the Lyapunov parametrisation. "jaxopt": the same problem,
+objective, start and projection as "fista" handed to jaxopt.ProjectedGradient (FISTA
 with backtracking, no restart; wrapped in ``_jaxopt.py``, the only module importing
 jaxopt), followed by the same steps 5-6, which also guard against its failures (a
 non-finite or uncertified result is simply not picked). Measured by
-``benchmarks/stability.py`` (20 shift equations, n = 10, bound 1, 2-core CPU): both
-reach SOC's residuals (+0.096 % median, +12.9 % max on the "hard" family) and "fista"
-takes 12-13 ms per problem, 3.5-5.5x faster than a numpy SOC; jaxopt is about 5 times
-slower, so "fista" is the default.
+``benchmarks/stability.py`` (20 shift equations, n = 10, bound 1, 2-core CPU): all three
+reach SOC's residuals (+0.019 % / +0.096 % median, +0.345 % / +12.9 % max on the "easy"
+and "hard" families); "sqp" takes 2.6-3.0 ms per problem, "fista" 10-15 ms, a numpy SOC
+50-80 ms and "jaxopt" about 60 ms.
 
 Differentiability: not differentiable. The result is the output of a nonconvex
 iterative solve behind a data-dependent branch (unchanged least squares vs projected
@@ -62,7 +78,12 @@ to learning stable linear dynamical systems", NIPS -- cuts on the top singular p
 until rho(A) <= 1, ends on the boundary without a certificate; Mamakoukas, Xherija &
 Murphey (2020), "Memory-efficient learning of stable linear dynamical systems for
 prediction and control", NeurIPS (SOC) -- A = S^{-1} O C S by fast projected gradient,
-the parametrisation and start used here; Beck & Teboulle (2009), "A fast iterative
+the parametrisation and start of step 4; Nocedal & Wright (2006), "Numerical
+Optimization", 2nd ed., Springer, ch. 18 -- SQP, line search and second-order
+correction (step 3); Lancaster (1964), "On eigenvalues of matrices dependent on a
+parameter", Numer. Math. 6 -- the eigenvalue derivative; Hintermueller, Ito & Kunisch
+(2002), "The primal-dual active set strategy as a semismooth Newton method", SIAM J.
+Optim. 13(3) -- the QP's dual; Beck & Teboulle (2009), "A fast iterative
 shrinkage-thresholding algorithm for linear inverse problems", SIAM J. Imaging Sci. 2(1)
 -- the momentum; O'Donoghue & Candes (2015), "Adaptive restart for accelerated gradient
 schemes", Found. Comput. Math. 15 -- the restart.
@@ -73,6 +94,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
+
+from ._stability_sqp import restore, sqp
 
 
 _HIGHEST = jax.lax.Precision.HIGHEST
@@ -96,7 +119,8 @@ class StableLstsqResult(eqx.Module):
         was_stable: True when A_ls already satisfied the bound and was returned unchanged.
         certified: True when the certificate inequalities were verified in float64
             (smallest eigenvalues of P and of r^2 P - A P A^T both positive).
-        iterations: projected-gradient iterations used (0 on the unchanged path).
+        iterations: solver steps used: SQP steps plus, where it fell back, the
+            projected-gradient steps (0 on the unchanged path).
     """
 
     A: Float[Array, "states states"]
@@ -135,6 +159,31 @@ def _stein(A: Float[Array, "n n"]) -> Float[Array, "n n"]:
 
     _, _, P = jax.lax.while_loop(cond, body, (0, A, jnp.eye(n, dtype=A.dtype)))
     return 0.5 * (P + P.T)
+
+
+def _certified_shrink(A, r_in, r):
+    """(s A, P) for the largest s in {1, 1 - 1e-5, 1 - 1e-4, 1 - 1e-3, 1 - 1e-2} whose
+    Stein certificate P (of s A / r_in) passes :func:`_certify` in float64.
+
+    An A with a (nearly) defective eigenvalue on the bound, as SQP reaches where
+    eigenvalues collide there, has a Stein solution too ill-conditioned to verify; a
+    slightly shrunken A is certifiable at a residual cost of order 1 - s.
+    """
+    A = jnp.where(jnp.isfinite(A), A, 0.0)
+
+    def attempt(j):
+        s = jnp.where(j == 0, 1.0, 1.0 - 10.0 ** (j - 6.0))
+        P = _stein(s * A / r_in)
+        return s * A, P, _certify(s * A, P, r) & jnp.all(jnp.isfinite(P))
+
+    def cond(c):
+        return ~c[3] & (c[0] < 4)
+
+    def body(c):
+        return (c[0] + 1, *attempt(c[0] + 1))
+
+    _, A_s, P, _ = jax.lax.while_loop(cond, body, (0, *attempt(0)))
+    return A_s, P
 
 
 def _clip_singular_values(B, radius):
@@ -264,7 +313,7 @@ def _towards(A, A_target, radius, steps=30, run=True):
 
 @eqx.filter_jit
 @eqx.debug.assert_max_traces(max_traces=None)  # counts traces (tests check no retracing)
-def _stable_lstsq_jit(X, Y, max_radius, solver="fista"):
+def _stable_lstsq_jit(X, Y, max_radius, solver="sqp"):
     X = eqx.error_if(X, ~jnp.all(jnp.isfinite(X)), "stable_lstsq: X contains NaN or inf")
     Y = eqx.error_if(Y, ~jnp.all(jnp.isfinite(Y)), "stable_lstsq: Y contains NaN or inf")
     r = eqx.error_if(
@@ -296,11 +345,23 @@ def _stable_lstsq_jit(X, Y, max_radius, solver="fista"):
         G = _mm(R.T, R) / scale
         H = _mm(R.T, Z) / scale
         c = (jnp.sum(Z**2) + c0) / scale
+        A_scale = A_ls * (r_edge / rho_ls)
+        run_pg = run
+        if solver == "sqp":
+            # start: A_ls with its outside eigenvalues pulled onto the bound, or A_ls
+            # scaled onto it where that fails (the start must be feasible)
+            r_t = r_edge * (1.0 - 1e-9)
+            Ginv = jnp.linalg.inv(G)
+            A_rest = restore(A_ls, Ginv, r_t, reps=jnp.where(run, 4, 0))
+            A_rest = jnp.where(jnp.all(jnp.isfinite(A_rest)), A_rest, A_scale)
+            A_start = jnp.where(_spectral_radius(A_rest) <= r_edge, A_rest, A_scale)
+            A_sqp, it_sqp, converged = sqp(G, Ginv, H, c, A_ls, A_start, r_t, r_edge, run=run)
+            run_pg = run & ~converged  # the projected gradient is the fallback
         # SOC's start (Mamakoukas et al. 2020): S = I and B the Euclidean projection of
         # A_ls onto the ball, i.e. A_ls with its singular values clipped.
         x_start = (eye, _clip_singular_values(A_ls, r_in))
-        if solver == "fista":
-            (S, B), it = _fista(G, H, c, x_start, r_in, run=run)
+        if solver in ("sqp", "fista"):
+            (S, B), it = _fista(G, H, c, x_start, r_in, run=run_pg)
         else:
             from ._jaxopt import projected_gradient  # the only module importing jaxopt
 
@@ -318,18 +379,21 @@ def _stable_lstsq_jit(X, Y, max_radius, solver="fista"):
         # towards A_ls while rho < r_edge. The residual is convex in A, so it drops
         # along the segment; the new point is certified by its own Stein solution.
         safe_opt = jnp.where(jnp.all(jnp.isfinite(A_opt)), A_opt, 0.0)
-        A_pol = _towards(safe_opt, A_ls, r_edge, run=run)
+        A_pol = _towards(safe_opt, A_ls, r_edge, run=run_pg)
         # Cheap fallbacks, so the result is never worse than either: A_ls with the
         # eigenvalues outside the bound clipped radially, and A_ls scaled onto the bound.
         lam, V = jnp.linalg.eig(A_ls)
         lam_c = jnp.where(jnp.abs(lam) > r_edge, lam * (r_edge / jnp.abs(lam)).astype(lam.dtype), lam)
         A_clip = jnp.real(jnp.linalg.solve(V.T, (V * lam_c[None, :]).T).T)  # V diag(lam_c) V^-1
-        A_scale = A_ls * (r_edge / rho_ls)
-        cands = jnp.stack([A_opt, A_pol, A_clip, A_scale])
-        Ps = jnp.stack(
-            [P_opt]
-            + [_stein(jnp.where(jnp.isfinite(a), a, 0.0) / r_in) for a in (A_pol, A_clip, A_scale)]
-        )
+        stein_cands = [A_pol, A_clip, A_scale]
+        cands = [A_opt] + stein_cands
+        Ps = [P_opt] + [_stein(jnp.where(jnp.isfinite(a), a, 0.0) / r_in) for a in stein_cands]
+        if solver == "sqp":
+            A_sqp, P_sqp = _certified_shrink(A_sqp, r_in, r)
+            cands, Ps = cands + [A_sqp], Ps + [P_sqp]
+        cands, Ps = jnp.stack(cands), jnp.stack(Ps)
+        if solver == "sqp":
+            it = it + it_sqp
 
         def score(A, P):
             ok = jnp.all(jnp.isfinite(A)) & jnp.all(jnp.isfinite(P)) & _certify(A, P, r)
@@ -341,7 +405,7 @@ def _stable_lstsq_jit(X, Y, max_radius, solver="fista"):
     def keep_ls(_):
         return A_ls, _stein(A_ls / r_in), jnp.zeros((), jnp.int32)
 
-    if solver == "fista":
+    if solver in ("sqp", "fista"):
         # No lax.cond here: XLA on the CPU runs a while loop nested in a conditional about
         # 2x slower per step (measured 77 vs 41 us); the loops take no step when stable.
         A, P, it = solve_unstable(~was_stable)
@@ -365,7 +429,7 @@ def stable_lstsq(
     X: Float[Array, "rows states"],
     Y: Float[Array, "rows states"],
     max_radius: float = 0.999,
-    solver: str = "fista",
+    solver: str = "sqp",
 ) -> StableLstsqResult:
     r"""min_A ||X A - Y||_F subject to rho(A) <= max_radius, with a Lyapunov certificate.
 
@@ -378,10 +442,12 @@ def stable_lstsq(
         X: (N, n), e.g. Gamma_down = Gamma[:-p] (method.md eq. 10).
         Y: (N, n), e.g. Gamma_up = Gamma[p:].
         max_radius: bound r on the spectral radius, in (0, 1].
-        solver: "fista" (default: accelerated projected gradient with restart, written
-            here) or "jaxopt" (jaxopt.ProjectedGradient on the same problem and start);
-            either is followed by the same certified polish and fallbacks, so both
-            always return a certified A no worse than eigenvalue clipping.
+        solver: "sqp" (default: SQP on the eigenvalue moduli, falling back to
+            "fista" where it does not converge), "fista" (accelerated projected
+            gradient with restart on the Lyapunov parametrisation A = S^-1 B S) or
+            "jaxopt" (jaxopt.ProjectedGradient on the same problem and start as
+            "fista"); each is followed by the same certified polish and fallbacks, so
+            all return a certified A no worse than eigenvalue clipping.
 
     Returns:
         :class:`StableLstsqResult`; ``P`` certifies ``r**2 P - A P A^T > 0``.
@@ -403,6 +469,6 @@ def stable_lstsq(
         raise ValueError("stable_lstsq: X contains NaN or inf; clean the data first")
     if not isinstance(Y, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(Y))):
         raise ValueError("stable_lstsq: Y contains NaN or inf; clean the data first")
-    if solver not in ("fista", "jaxopt"):
-        raise ValueError(f"stable_lstsq: solver must be 'fista' or 'jaxopt', got {solver!r}")
+    if solver not in ("sqp", "fista", "jaxopt"):
+        raise ValueError(f"stable_lstsq: solver must be 'sqp', 'fista' or 'jaxopt', got {solver!r}")
     return _stable_lstsq_jit(X, Y, jnp.asarray(max_radius, dtype=jnp.float64), solver)

@@ -81,6 +81,46 @@ def test_guarantee_on_unstable_problems(n, count):
         assert np.isclose(float(res.residual[k]), res_k, rtol=1e-9)
 
 
+def _kkt_residual(X, Y, A, r):
+    """First-order optimality of min ||X A - Y||^2 s.t. rho(A) <= r, checked with numpy and
+    scipy: grad f = -sum_i mu_i grad |lambda_i| with mu >= 0 over the eigenvalues on the
+    bound, grad |lambda_i| = Re(conj(lambda_i)/|lambda_i| w_i v_i^T) (left/right
+    eigenvectors). Returns the relative residual of the best such mu."""
+    from scipy.optimize import lsq_linear
+
+    grad = 2 * X.T @ (X @ A - Y)
+    lam, V = np.linalg.eig(A)
+    W = np.linalg.inv(V)
+    on_bound = [i for i, l in enumerate(lam) if abs(l) >= r * (1 - 1e-5) and l.imag >= 0]
+    if not on_bound:
+        return 1.0
+    g = np.array([np.real(np.conj(lam[i]) / abs(lam[i]) * np.outer(W[i], V[:, i])).ravel() for i in on_bound])
+    mu = lsq_linear(g.T, -grad.ravel(), bounds=(0, np.inf), tol=1e-12).x
+    return np.linalg.norm(g.T @ mu + grad.ravel()) / np.linalg.norm(grad)
+
+
+def test_sqp_reaches_a_kkt_point():
+    # the default solver stops at a first-order KKT point wherever its SQP converged (it
+    # falls back to projected gradient after _stability_sqp.MAXITER steps otherwise)
+    from locojax import _stability_sqp
+
+    rng = np.random.default_rng(0)
+    converged = 0
+    for n in (5, 8):
+        found = 0
+        while found < 8:
+            X, Y = _problem(rng, n, N=6 * n, noise=0.1)
+            if np.max(np.abs(np.linalg.eigvals(np.linalg.lstsq(X, Y, rcond=None)[0]))) <= 1:
+                continue
+            found += 1
+            res = locojax.stable_lstsq(X, Y, 1.0)
+            assert bool(res.certified)
+            if int(res.iterations) <= _stability_sqp.MAXITER:
+                converged += 1
+                assert _kkt_residual(X, Y, np.asarray(res.A), 1.0) < 1e-3
+    assert converged >= 12
+
+
 def test_jaxopt_solver_certified():
     # the alternative solver (jaxopt.ProjectedGradient behind locojax/_jaxopt.py) must give
     # the same guarantee: it falls back to its feasible start when FISTA fails
