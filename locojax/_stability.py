@@ -26,7 +26,7 @@ Algorithm.
    bound. f is quadratic with the known Hessian (X^T X) (x) I, and d|lambda_i| =
    <C_i, dA> with C_i from the right and left eigenvectors (first-order perturbation of
    a simple eigenvalue), so each step is a QP with a handful of linear constraints,
-   solved in closed form through its small dual (:func:`_sqp`). It starts from A_ls
+   solved through its small dual (``_stability_sqp.sqp``). It starts from A_ls
    with its outside eigenvalues pulled onto the bound; each step is followed by a
    restoration onto the bound (second-order correction) and accepted along a
    backtracking line search only if the residual does not rise and rho stays inside,
@@ -61,8 +61,8 @@ jaxopt), followed by the same steps 5-6, which also guard against its failures (
 non-finite or uncertified result is simply not picked). Measured by
 ``benchmarks/stability.py`` (20 shift equations, n = 10, bound 1, 2-core CPU): all three
 reach SOC's residuals (+0.019 % / +0.096 % median, +0.345 % / +12.9 % max on the "easy"
-and "hard" families); "sqp" takes 2.6-3.0 ms per problem, "fista" 10-15 ms, a numpy SOC
-50-80 ms and "jaxopt" about 60 ms.
+and "hard" families); over two runs "sqp" took 2.0-3.1 ms per problem, "fista" 7-13 ms,
+"jaxopt" 52-67 ms and a numpy SOC 45-96 ms: "sqp" is 14-38x faster than SOC.
 
 Differentiability: not differentiable. The result is the output of a nonconvex
 iterative solve behind a data-dependent branch (unchanged least squares vs projected

@@ -121,11 +121,12 @@ def test_sqp_reaches_a_kkt_point():
     assert converged >= 12
 
 
-def test_jaxopt_solver_certified():
-    # the alternative solver (jaxopt.ProjectedGradient behind locojax/_jaxopt.py) must give
-    # the same guarantee: it falls back to its feasible start when FISTA fails
+@pytest.mark.parametrize("solver", ["fista", "jaxopt"])
+def test_projected_gradient_solvers_certified(solver):
+    # the alternative solvers (our FISTA, and jaxopt.ProjectedGradient behind
+    # locojax/_jaxopt.py) must give the same guarantee as the default
     X, Y = _unstable_batch(2, 7, 6)
-    res = jax.vmap(lambda x, y: locojax.stable_lstsq(x, y, 0.99, solver="jaxopt"))(X, Y)
+    res = jax.vmap(lambda x, y: locojax.stable_lstsq(x, y, 0.99, solver=solver))(X, Y)
     for k in range(6):
         A = np.asarray(res.A[k])
         assert np.max(np.abs(np.linalg.eigvals(A))) <= 0.99
