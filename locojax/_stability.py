@@ -95,7 +95,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from ._stability_sqp import restore, sqp
+from ._stability_sqp import finite_or_zero, restore, sqp
 
 
 _HIGHEST = jax.lax.Precision.HIGHEST
@@ -191,21 +191,22 @@ def _clip_singular_values(B, radius):
     # clipped, B V diag(min(1, radius / sigma)) V^T with B^T B = V diag(sigma^2) V^T. The
     # symmetric eigensolver is about 1.5x cheaper than an SVD at these sizes (measured:
     # 72 -> 48 us per projected-gradient step for n = 10).
-    w, V = jnp.linalg.eigh(_mm(B.T, B))
+    w, V = jnp.linalg.eigh(finite_or_zero(_mm(B.T, B)))
     sigma = jnp.sqrt(jnp.maximum(w, 0.0))
     shrink = jnp.where(sigma > radius, radius / jnp.where(sigma > radius, sigma, 1.0), 1.0)
     return _mm(B, _mm(V * shrink[None, :], V.T))
 
 
 def _spectral_radius(A):
-    return jnp.max(jnp.abs(jnp.linalg.eigvals(A)))
+    rho = jnp.max(jnp.abs(jnp.linalg.eigvals(finite_or_zero(A))))
+    return jnp.where(jnp.all(jnp.isfinite(A)), rho, jnp.inf)
 
 
 def _certify(A, P, r):
     # the float64 check the result reports: smallest eigenvalues of P and r^2 P - A P A^T
-    lam_p = jnp.linalg.eigvalsh(0.5 * (P + P.T))[0]
+    lam_p = jnp.linalg.eigvalsh(finite_or_zero(0.5 * (P + P.T)))[0]
     M = r**2 * P - _mm(_mm(A, P), A.T)
-    lam_m = jnp.linalg.eigvalsh(0.5 * (M + M.T))[0]
+    lam_m = jnp.linalg.eigvalsh(finite_or_zero(0.5 * (M + M.T)))[0]
     return (lam_p > 0) & (lam_m > 0)
 
 
@@ -382,7 +383,7 @@ def _stable_lstsq_jit(X, Y, max_radius, solver="sqp"):
         A_pol = _towards(safe_opt, A_ls, r_edge, run=run_pg)
         # Cheap fallbacks, so the result is never worse than either: A_ls with the
         # eigenvalues outside the bound clipped radially, and A_ls scaled onto the bound.
-        lam, V = jnp.linalg.eig(A_ls)
+        lam, V = jnp.linalg.eig(finite_or_zero(A_ls))
         lam_c = jnp.where(jnp.abs(lam) > r_edge, lam * (r_edge / jnp.abs(lam)).astype(lam.dtype), lam)
         A_clip = jnp.real(jnp.linalg.solve(V.T, (V * lam_c[None, :]).T).T)  # V diag(lam_c) V^-1
         stein_cands = [A_pol, A_clip, A_scale]

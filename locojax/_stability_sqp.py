@@ -17,6 +17,17 @@ _HIGHEST = jax.lax.Precision.HIGHEST
 MAXITER = 30  # SQP steps before the caller falls back (converged problems take 2-25)
 
 
+def finite_or_zero(M):
+    """M, or zeros where M has a NaN or inf entry.
+
+    Applied to every input of an eigensolver here and in ``_stability.py``: LAPACK's
+    iterative eigen- and singular-value solvers can loop forever on non-finite input
+    (jax-ml/jax#18226, JuliaLang/julia#21757), and under vmap a finished or failed lane
+    keeps being evaluated. The caller treats the outcome as a failed candidate.
+    """
+    return jnp.where(jnp.all(jnp.isfinite(M)), M, jnp.zeros_like(M))
+
+
 def modulus_gradients(A):
     """Eigenvalue moduli |lambda_i(A)| and their gradients C_i = d|lambda_i| / dA.
 
@@ -26,7 +37,7 @@ def modulus_gradients(A):
     C_i = Re(conj(lambda_i) / |lambda_i| w_i^T v_i^T). Of a conjugate pair only the
     member with Im >= 0 is flagged (the other has the same modulus and gradient).
     """
-    lam, V = jnp.linalg.eig(A)
+    lam, V = jnp.linalg.eig(finite_or_zero(A))
     W = jnp.linalg.inv(V)
     mod = jnp.abs(lam)
     phase = jnp.conj(lam) / jnp.where(mod > 0, mod, 1.0).astype(lam.dtype)
@@ -109,7 +120,8 @@ def sqp(G, Ginv, H, c, A_ls, A0, r_t, r_ok, maxiter=MAXITER, tol=1e-10, near=0.9
             t = 0.5 * lc[0]
             An = restore(A + t * dA, Ginv, r_t)
             fn = value(An)
-            ok = jnp.isfinite(fn) & (fn <= fA) & (jnp.max(jnp.abs(jnp.linalg.eigvals(An))) <= r_ok)
+            rho = jnp.max(jnp.abs(jnp.linalg.eigvals(finite_or_zero(An))))
+            ok = jnp.isfinite(fn) & (fn <= fA) & (rho <= r_ok)
             return t, An, fn, ok
 
         _, An, fn, ok = jax.lax.while_loop(ls_cond, ls_body, (2.0, A, fA, converged))

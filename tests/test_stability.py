@@ -51,8 +51,8 @@ def _check_certificate(A, P, r):
     assert np.linalg.eigvalsh(0.5 * (M + M.T)).min() > 0
 
 
-# 150 problems in all, n = 4 to 30; the large sizes get fewer problems (each costs ~n^3).
-@pytest.mark.parametrize("n,count", [(4, 60), (7, 48), (12, 24), (20, 10), (30, 8)])
+# 204 problems in all, n = 4 to 30; the large sizes get fewer problems (each costs ~n^3).
+@pytest.mark.parametrize("n,count", [(4, 80), (7, 64), (12, 32), (20, 16), (30, 12)])
 def test_guarantee_on_unstable_problems(n, count):
     X, Y = _unstable_batch(n, n, count)
     r = 1.0
