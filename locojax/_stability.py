@@ -437,7 +437,10 @@ def stable_lstsq(
     See the module docstring for the method. If the unconstrained least-squares A
     already has spectral radius below ``max_radius`` it is returned unchanged, with
     the Stein-equation certificate. Jit-compiled (``max_radius`` is traced, ``solver``
-    static) and vmappable; not differentiable (see the module docstring).
+    static) and vmappable; not differentiable (see the module docstring). On CPU, a
+    vmapped call can deadlock XLA's thread pool (two batched LAPACK kernels waiting on
+    each other, a jaxlib bug seen with jax 0.10.2 on 2 cores); set
+    ``XLA_FLAGS=--xla_cpu_multi_thread_eigen=false`` before JAX starts to avoid it.
 
     Arguments:
         X: (N, n), e.g. Gamma_down = Gamma[:-p] (method.md eq. 10).
@@ -453,8 +456,9 @@ def stable_lstsq(
     Returns:
         :class:`StableLstsqResult`; ``P`` certifies ``r**2 P - A P A^T > 0``.
     """
-    X = jnp.asarray(X, dtype=jnp.float64)
-    Y = jnp.asarray(Y, dtype=jnp.float64)
+    # Host (numpy) input stays numpy until the jitted call: jnp.asarray of two small
+    # matrices cost ~0.5 ms here, a fifth of a whole solve (measured).
+    X, Y = (_float64(M) for M in (X, Y))
     if X.ndim != 2:
         raise ValueError(f"stable_lstsq: X must be a 2-D matrix (rows, states), got shape {X.shape}")
     if Y.shape != X.shape:
@@ -466,10 +470,19 @@ def stable_lstsq(
     if isinstance(max_radius, (int, float, np.floating, np.integer)):
         if not (0.0 < float(max_radius) <= 1.0):
             raise ValueError(f"stable_lstsq: max_radius must be in (0, 1], got {max_radius}")
-    if not isinstance(X, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(X))):
-        raise ValueError("stable_lstsq: X contains NaN or inf; clean the data first")
-    if not isinstance(Y, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(Y))):
-        raise ValueError("stable_lstsq: Y contains NaN or inf; clean the data first")
+        max_radius = np.asarray(max_radius, dtype=np.float64)
+    else:
+        max_radius = jnp.asarray(max_radius, dtype=jnp.float64)
+    for name, M in (("X", X), ("Y", Y)):
+        if not isinstance(M, jax.core.Tracer) and not bool(np.all(np.isfinite(M))):
+            raise ValueError(f"stable_lstsq: {name} contains NaN or inf; clean the data first")
     if solver not in ("sqp", "fista", "jaxopt"):
         raise ValueError(f"stable_lstsq: solver must be 'sqp', 'fista' or 'jaxopt', got {solver!r}")
-    return _stable_lstsq_jit(X, Y, jnp.asarray(max_radius, dtype=jnp.float64), solver)
+    return _stable_lstsq_jit(X, Y, max_radius, solver)
+
+
+def _float64(M):
+    # a float64 numpy array for host input; a float64 jax array (or tracer) otherwise
+    if isinstance(M, (jax.Array, jax.core.Tracer)):
+        return M if M.dtype == jnp.float64 else M.astype(jnp.float64)
+    return np.asarray(M, dtype=np.float64)

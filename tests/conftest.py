@@ -7,6 +7,13 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 # The CLI's persistent compilation cache stays off in-process: tests must not write to
 # the user's cache or depend on it (test_cli checks the cache in a subprocess).
 os.environ["LOCOJAX_NO_CACHE"] = "1"
+# XLA's CPU runtime can deadlock when two vmapped LAPACK kernels (QR, SVD, eig) run at
+# once: each splits its batch over the 2-thread intra-op pool and waits for the other's
+# queued work (gdb: both tf_XLAEigen threads in jax::ParallelBatchMap). A stress loop of
+# vmapped stable_lstsq calls hung within 1-5 minutes without this flag and ran 7 minutes
+# clean with it. Read when the backend starts, so it must be set before the first op.
+if "xla_cpu_multi_thread_eigen" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
 import jax  # noqa: E402
 import pytest
