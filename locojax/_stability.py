@@ -61,8 +61,8 @@ jaxopt), followed by the same steps 5-6, which also guard against its failures (
 non-finite or uncertified result is simply not picked). Measured by
 ``benchmarks/stability.py`` (20 shift equations, n = 10, bound 1, 2-core CPU): all three
 reach SOC's residuals (+0.019 % / +0.096 % median, +0.345 % / +12.9 % max on the "easy"
-and "hard" families); over two runs "sqp" took 2.0-3.1 ms per problem, "fista" 7-13 ms,
-"jaxopt" 52-67 ms and a numpy SOC 45-96 ms: "sqp" is 14-38x faster than SOC.
+and "hard" families); over four runs "sqp" took 2.0-3.5 ms per problem, "fista" 7-16 ms,
+"jaxopt" 52-84 ms and a numpy SOC 43-96 ms: "sqp" is 13-38x faster than SOC.
 
 Differentiability: not differentiable. The result is the output of a nonconvex
 iterative solve behind a data-dependent branch (unchanged least squares vs projected
