@@ -41,7 +41,9 @@ from locojax import io
 from locojax._datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir, subject_07
 from locojax import chains as _chains
 from locojax.locomotion import PRESETS, evaluate, identify_locomotion
-from locojax.locomotion._model import _to_heading_frame, _trial, chain_vaf
+from locojax.locomotion._features import to_heading_frame as _to_heading_frame
+from locojax.locomotion._identify import trial_signals as _trial
+from locojax.locomotion import chain_vaf
 from locojax.locomotion._paths import gait_phase, phase_features
 
 

@@ -39,7 +39,7 @@ import numpy as np  # noqa: E402
 
 import locojax  # noqa: E402
 from locojax.locomotion import chain_cascade, load_pretrained, path_from_spec, synthesize_batch  # noqa: E402
-from locojax.locomotion._model import _batch_jit, _euler_orders  # noqa: E402
+from locojax.locomotion._synthesis import _batch_jit, euler_orders as _euler_orders  # noqa: E402
 from locojax.locomotion._paths import STRIDE_BAND_HZ  # noqa: E402
 from locojax._statespace import simulate  # noqa: E402
 

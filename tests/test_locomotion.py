@@ -22,7 +22,7 @@ import pytest
 import locojax.locomotion as loco
 from locojax import chains as lchains
 from locojax.io import Motion, read_amc, read_bvh, write_bvh
-from locojax.locomotion._model import CHAIN_NAMES, Block
+from locojax.locomotion import CHAIN_NAMES, Block
 
 PATH_SPEC = "line 3; arc 1.5 90; line 2"
 TRAIN = ("07_01", "07_02", "07_03")
@@ -82,7 +82,7 @@ def _separately(model_chains, neck, preset, w, x0s):
     """Reference: S1..S3 on their columns of w, the arms on [trunk lower neck; phase]."""
     outs = []
     for k in range(3):
-        cols = list(loco._model._chain_columns(preset, k))
+        cols = list(loco._features.chain_columns(preset, k))
         outs.append(model_chains[k].run(w[:, cols], x0s[k]))
     neck_out = outs[2][:, neck[0] : neck[1]]
     h2 = 2 * preset.harmonics

@@ -31,18 +31,18 @@ from ._paths import polyline_path as polyline_path
 from ._paths import real_path_from_motion as real_path_from_motion
 from ._paths import split_path as split_path
 
-# -- model exports (the lead's) below --
-from ._model import DEFAULT_PRESET as DEFAULT_PRESET
-from ._model import PRESETS as PRESETS
-from ._model import Block as Block
+from ._evaluate import chain_vaf as chain_vaf
+from ._evaluate import evaluate as evaluate
+from ._identify import identify_locomotion as identify_locomotion
 from ._model import LocomotionModel as LocomotionModel
-from ._model import Preset as Preset
-from ._model import chain_cascade as chain_cascade
-from ._model import chain_vaf as chain_vaf
-from ._model import evaluate as evaluate
-from ._model import identify_locomotion as identify_locomotion
-from ._model import load_pretrained as load_pretrained
-from ._model import synthesize as synthesize
-from ._model import synthesize_batch as synthesize_batch
+from ._block import Block as Block
 from ._paths import gait_phase as gait_phase
 from ._paths import phase_features as phase_features
+from ._preset import CHAIN_NAMES as CHAIN_NAMES
+from ._preset import DEFAULT_PRESET as DEFAULT_PRESET
+from ._preset import PRESETS as PRESETS
+from ._preset import Preset as Preset
+from ._pretrained import load_pretrained as load_pretrained
+from ._synthesis import chain_cascade as chain_cascade
+from ._synthesis import synthesize as synthesize
+from ._synthesis import synthesize_batch as synthesize_batch

@@ -1,0 +1,69 @@
+"""One identified linear block of the locomotion model, with its normalisation."""
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+import equinox as eqx
+
+from .._po_moesp import po_moesp
+from .._statespace import StateSpace, simulate
+from .._x0 import estimate_x0
+
+
+class Block(eqx.Module):
+    """One identified linear block with its normalisation and default initial state.
+
+    The block maps physical signals: ``y = y_mean + model((u - u_mean) / u_scale)``.
+    """
+
+    model: StateSpace
+    u_mean: Float[Array, " inputs"]
+    u_scale: Float[Array, " inputs"]
+    y_mean: Float[Array, " outputs"]
+    x0: Float[Array, " states"]
+
+    def normalise(self, u):
+        return (u - self.u_mean[None, :]) / self.u_scale[None, :]
+
+    def run(self, u: Float[Array, "time inputs"], x0=None) -> Float[Array, "time outputs"]:
+        return self.y_mean[None, :] + simulate(self.model, self.normalise(u), self.x0 if x0 is None else x0)
+
+    def initial_state(self, u, y) -> Float[Array, " states"]:
+        """x0 fitted to recorded ``u``, ``y`` (eq. 16)."""
+        return estimate_x0(self.model, self.normalise(u), y - self.y_mean[None, :])
+
+
+def fit_block(us, ys, order, horizon, *, stable, max_radius) -> tuple[Block, list]:
+    """Multi-experiment PO-MOESP on normalised data; returns the block and per-trial x0."""
+    cat_u = np.concatenate(us)
+    u_mean = cat_u.mean(0) if cat_u.shape[1] else np.zeros(0)
+    u_scale = np.maximum(cat_u.std(0), 1e-8) if cat_u.shape[1] else np.ones(0)
+    y_mean = np.concatenate(ys).mean(0)
+    res = po_moesp(
+        [(u - u_mean) / u_scale for u in us],
+        [y - y_mean for y in ys],
+        order=order,
+        horizon=horizon,
+        stable=stable,
+        max_radius=max_radius,
+        x0_samples=None,
+    )
+    block = Block(res.model, jnp.asarray(u_mean), jnp.asarray(u_scale), jnp.asarray(y_mean), res.x0[0])
+    return block, list(res.x0)
+
+
+def zero_block(n, m, p) -> Block:
+    z = jnp.zeros
+    return Block(StateSpace(z((n, n)), z((n, m)), z((p, n)), z((p, m))), z(m), z(m), z(p), z(n))
+
+
+def affine(block: Block):
+    """B, D of ``block`` acting on physical input w = [u; 1] (normalisation folded in)."""
+    inv = 1.0 / block.u_scale[None, :]
+    B = block.model.B * inv
+    D = block.model.D * inv
+    return (
+        jnp.concatenate([B, -(B @ block.u_mean)[:, None]], axis=1),
+        jnp.concatenate([D, (block.y_mean - D @ block.u_mean)[:, None]], axis=1),
+    )

@@ -1,0 +1,97 @@
+"""Evaluation of a locomotion model on recorded trials."""
+
+import math
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from .. import chains as _chains
+from .. import rotations as _rot
+from ..io import Motion
+from ._identify import FRAME_TIME_RTOL, check_layout, trial_signals
+from ._model import LocomotionModel
+from ._preset import CHAIN_NAMES
+from ._synthesis import drive, synthesize
+
+
+def chain_vaf(y: np.ndarray, y_hat: np.ndarray) -> float:
+    """VAF of one chain over its exp-map channels, total-variance form (%):
+    100 (1 - sum_j var(e_j) / sum_j var(y_j)), so near-constant channels do not dominate."""
+    return float(100.0 * (1.0 - np.var(y - y_hat, axis=0).sum() / np.var(y, axis=0).sum()))
+
+
+@eqx.filter_jit
+def _drive_recorded_jit(model, main, full, n_fit, recorded):
+    return drive(model, main, full, model.fps, n_fit, recorded)
+
+
+def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: float = 0.5) -> dict:
+    """Drive the model with each trial's real pelvis path and compare with the recording.
+
+    Protocol: the trial's pelvis path goes through PS exactly as in synthesis; the
+    initial states of PS and of the chains are fitted (eq. 16) to the first
+    ``fit_seconds`` of the trial, and errors are counted on the rest.
+
+    Returns a dict with ``mean_vaf`` (mean over chains and trials), ``chains`` (VAF of
+    S1..S5, mean over trials), ``trials`` (per-trial details), ``stable`` (PS and all
+    chain models have spectral radius < 1), ``foot_skate`` (synthesised, see
+    ``foot_skate``) beside ``foot_skate_recorded`` (the recordings measured the same
+    way), and ``path_error``: the mean horizontal distance (m) between the synthesised
+    root and the driving path when the model walks the trial's main path (eq. 19) as an
+    artificial path, i.e. the size of the generated zig-zag plus any drift (driven by the
+    real path the root *is* that path, so the distance would be zero by construction).
+    """
+    from ._metrics import foot_skate, path_error
+
+    if not motions:
+        raise ValueError("evaluate: give at least one trial")
+    rows = []
+    for k, motion in enumerate(motions):
+        check_layout(model.spec, motion.skeleton, f"evaluate: trial {k}")
+        if not math.isclose(motion.frame_time, model.frame_time, rel_tol=FRAME_TIME_RTOL):
+            raise ValueError(
+                f"evaluate: trial {k} has frame time {motion.frame_time:.6g} s but the model was identified at "
+                f"{model.frame_time:.6g} s; resample the trial"
+            )
+        t = trial_signals(motion, model.spec)
+        n_fit = int(round(fit_seconds * t.fps))
+        if t.main.shape[0] < n_fit + 10:
+            raise ValueError(
+                f"evaluate: trial {k} has {t.main.shape[0]} frames; it needs more than {n_fit + 10} "
+                f"({fit_seconds} s to fit initial states, then frames to score)"
+            )
+        recorded = (jnp.asarray(t.pelvis_R), tuple(jnp.asarray(c) for c in t.chains))
+        full, psi, pelvis_R, outs = _drive_recorded_jit(model, jnp.asarray(t.main), jnp.asarray(t.full), n_fit, recorded)
+        outs = [np.asarray(o) for o in outs]
+        vafs = [chain_vaf(y[n_fit:], yh[n_fit:]) for y, yh in zip(t.chains, outs)]
+        data = _chains.ChainData(
+            pelvis_position=np.asarray(full),
+            pelvis_rotation=np.asarray(_rot.make_expmap_continuous(_rot.matrix_to_expmap(pelvis_R))),
+            chains=tuple(outs),
+            lower_neck=outs[2][:, model.spec.lower_neck_columns],
+            frame_time=motion.frame_time,
+        )
+        synth = _chains.chains_to_motion(data, model.spec, motion.skeleton)
+        art = synthesize(model, t.main)
+        rows.append(
+            {
+                "vaf": dict(zip(CHAIN_NAMES, vafs)),
+                "mean_vaf": float(np.mean(vafs)),
+                "foot_skate": float(foot_skate(synth.select_frames(slice(n_fit, None)))),
+                "foot_skate_recorded": float(foot_skate(motion.select_frames(slice(n_fit, None)))),
+                "path_error": float(path_error(art.root_positions * art.skeleton.metres_per_unit, t.main)),
+            }
+        )
+    return {
+        "mean_vaf": float(np.mean([r["mean_vaf"] for r in rows])),
+        "chains": {c: float(np.mean([r["vaf"][c] for r in rows])) for c in CHAIN_NAMES},
+        "stable": model.is_stable(),
+        "spectral_radius": model.spectral_radii(),
+        "foot_skate": float(np.mean([r["foot_skate"] for r in rows])),
+        "foot_skate_recorded": float(np.mean([r["foot_skate_recorded"] for r in rows])),
+        "path_error": float(np.mean([r["path_error"] for r in rows])),
+        "trials": rows,
+        "preset": model.preset.name,
+    }

@@ -1,0 +1,83 @@
+"""Inputs of the locomotion model's blocks, computed from a path and recorded rotations.
+
+The heading frame: for heading psi (0 walks along +z, positive turns left) a world
+vector (x, y, z) has components (forward, left, up).
+"""
+
+import jax.numpy as jnp
+
+from .. import rotations as _rot
+from ._paths import gait_phase, phase_features
+from ._preset import Preset
+
+
+def yaw_matrix(psi):
+    c, s = jnp.cos(psi), jnp.sin(psi)
+    z, o = jnp.zeros_like(psi), jnp.ones_like(psi)
+    return jnp.stack([jnp.stack([c, z, s], -1), jnp.stack([z, o, z], -1), jnp.stack([-s, z, c], -1)], -2)
+
+
+def to_heading_frame(vectors, psi):
+    """World vectors (T, 3) -> (forward, left, up) components for heading psi."""
+    s, c = jnp.sin(psi), jnp.cos(psi)
+    return jnp.stack(
+        [vectors[:, 0] * s + vectors[:, 2] * c, vectors[:, 0] * c - vectors[:, 2] * s, vectors[:, 1]], axis=1
+    )
+
+
+def from_heading_frame(local, psi):
+    s, c = jnp.sin(psi), jnp.cos(psi)
+    f, l, up = local[:, 0], local[:, 1], local[:, 2]
+    return jnp.stack([f * s + l * c, up, f * c - l * s], axis=1)
+
+
+def path_features(preset: Preset, main, full, psi, fps):
+    """Stride-phase features of a path (heading preset), or none (the paper's)."""
+    if preset.pelvis_frame == "absolute":
+        return jnp.zeros((main.shape[0], 0), main.dtype)
+    lateral = to_heading_frame(full - main, psi)[:, 1]
+    return phase_features(gait_phase(lateral, fps), preset.harmonics)
+
+
+def ps_input(preset: Preset, full, feats):
+    if preset.pelvis_frame == "absolute":
+        return full  # the paper: Cartesian pelvis position
+    return feats
+
+
+def ps_target(preset: Preset, pelvis_R, psi):
+    """The recorded pelvis rotation as PS output."""
+    if preset.pelvis_frame == "absolute":
+        return _rot.matrix_to_euler(pelvis_R, "YXZ", degrees=False)[:, 1:]
+    rel = jnp.einsum("tba,tbc->tac", yaw_matrix(psi), pelvis_R)
+    return _rot.make_expmap_continuous(_rot.matrix_to_expmap(rel))
+
+
+def pelvis_rotation(preset: Preset, ps_out, psi):
+    """PS output + heading -> pelvis rotation matrices (T, 3, 3)."""
+    if preset.pelvis_frame == "absolute":
+        angles = jnp.concatenate([psi[:, None], ps_out], axis=1)
+        return _rot.euler_to_matrix(angles, "YXZ", degrees=False)
+    return jnp.einsum("tab,tbc->tac", yaw_matrix(psi), _rot.expmap_to_matrix(ps_out))
+
+
+def leg_trunk_input(preset: Preset, ps_out, pelvis_R, feats):
+    if preset.pelvis_frame == "absolute":
+        return _rot.make_expmap_continuous(_rot.matrix_to_expmap(pelvis_R))
+    return jnp.concatenate([ps_out, feats], axis=1)
+
+
+def arm_input(neck, feats):
+    return jnp.concatenate([neck, feats], axis=1)
+
+
+def chain_columns(preset: "Preset", k: int) -> tuple[int, ...]:
+    """Columns of the full chain input that chain k (0-based) is driven by.
+
+    The full input of S1..S3 is [relative pelvis exp-map (3); phase features (2H)] in the
+    heading preset, [absolute pelvis exp-map (3)] in the paper's; the arms' is
+    [lower neck (3); phase features (2H)].
+    """
+    own = (0, 1, 2) if preset.pelvis_inputs[k] else ()
+    phase = tuple(range(3, 3 + 2 * preset.harmonics)) if preset.phase_inputs[k] else ()
+    return own + phase

@@ -1,0 +1,223 @@
+"""Identification of a locomotion model from recorded trials (method.md sections 5-6)."""
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from .. import chains as _chains
+from .. import rotations as _rot
+from ..io import Motion, Skeleton
+from ._block import Block, fit_block
+from ._features import (
+    arm_input,
+    chain_columns,
+    leg_trunk_input,
+    path_features,
+    pelvis_rotation,
+    ps_input,
+    ps_target,
+    to_heading_frame,
+)
+from ._model import LocomotionModel
+from ._paths import heading_from_path, split_path
+from ._preset import CHAIN_NAMES, DEFAULT_PRESET, PRESETS, Preset
+
+# BVH files print the frame time with ~7 digits (0.0083333 for 120 Hz): frame times that
+# agree to 1e-4 are the same rate.
+FRAME_TIME_RTOL = 1e-4
+
+
+@dataclasses.dataclass
+class TrialSignals:
+    """The signals of one recorded trial that identification and evaluation use."""
+
+    main: np.ndarray  # (T, 3) low-pass pelvis path, m (eq. 19)
+    full: np.ndarray  # (T, 3) recorded pelvis path, m
+    psi: np.ndarray  # (T,) heading of the main path
+    pelvis_R: np.ndarray  # (T, 3, 3) recorded pelvis rotation
+    chains: tuple[np.ndarray, ...]  # five (T, 3k) exp-map arrays
+    fps: float
+
+
+def trial_signals(motion: Motion, spec) -> TrialSignals:
+    data = _chains.motion_to_chains(motion, spec)
+    fps = 1.0 / data.frame_time
+    full = np.asarray(data.pelvis_position, np.float64)
+    main, _ = split_path(full, fps)
+    psi = np.asarray(heading_from_path(main))
+    pelvis_R = np.asarray(_rot.expmap_to_matrix(data.pelvis_rotation))
+    return TrialSignals(main, full, psi, pelvis_R, tuple(np.asarray(c, np.float64) for c in data.chains), fps)
+
+
+def _check_trials(motions: Sequence[Motion], spec) -> None:
+    if not motions:
+        raise ValueError("identify_locomotion: give at least one trial")
+    ft = motions[0].frame_time
+    for k, m in enumerate(motions):
+        check_layout(spec, m.skeleton, f"trial {k}")
+        if not math.isclose(m.frame_time, ft, rel_tol=FRAME_TIME_RTOL):
+            raise ValueError(
+                f"identify_locomotion: trial {k} has frame time {m.frame_time:.6g} s, trial 0 has "
+                f"{ft:.6g} s; resample the trials to one frame rate"
+            )
+
+
+def check_layout(spec, skeleton, what: str) -> None:
+    missing = spec.missing_joints(skeleton)
+    if missing:
+        raise ValueError(
+            f"{what}: its skeleton does not fit chain spec {spec.name!r} (missing joints: {', '.join(missing)}); "
+            "a trial needs the model's joint layout (other bone lengths are fine)"
+        )
+
+
+def identify_locomotion(
+    motions: Sequence[Motion],
+    *,
+    preset: str | Preset = DEFAULT_PRESET,
+    spec=None,
+    refine: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> LocomotionModel:
+    """Identify a :class:`LocomotionModel` from several walking trials at once.
+
+    Arguments:
+        motions: recorded trials (BVH or AMC), one skeleton layout, one frame rate.
+        preset: ``"heading"`` (default, lower held-out error), ``"paper"`` or a
+            :class:`Preset`.
+        spec: the chain spec; detected from the skeleton by default.
+        refine: after PO-MOESP, refine each chain by output-error minimisation on the
+            training trials (``locojax.refine``), keeping the stability bound.
+        progress: called with a short message before each stage (the CLI shows it).
+    """
+    if isinstance(preset, str):
+        if preset not in PRESETS:
+            raise ValueError(f"identify_locomotion: unknown preset {preset!r}; use one of {sorted(PRESETS)} or a Preset")
+        preset = PRESETS[preset]
+    elif not isinstance(preset, Preset):
+        raise ValueError(f"identify_locomotion: preset must be a name in {sorted(PRESETS)} or a Preset, got {preset!r}")
+    spec = _chains.detect_chain_spec(motions[0].skeleton) if spec is None and motions else spec
+    _check_trials(motions, spec)
+    say = progress or (lambda msg: None)
+    trials = [trial_signals(m, spec) for m in motions]
+    fps = trials[0].fps
+    o, h, stab, rmax = preset.orders, preset.horizons, preset.stable, preset.max_radius
+
+    say("oscillation model (zig-zag)")
+    zig = [np.asarray(to_heading_frame(t.full - t.main, t.psi)) for t in trials]
+    osc, _ = fit_block([np.zeros((len(z), 0)) for z in zig], zig, o[6], h[6], stable=False, max_radius=rmax)
+    # An oscillator identified from a few seconds can come out with rho slightly above 1;
+    # it would then grow without bound over a long synthetic path, so its A is scaled
+    # back onto the unit circle (the zig-zag keeps its amplitude, it is not damped).
+    rho = float(osc.model.spectral_radius())
+    if rho > 1.0:
+        osc = eqx.tree_at(lambda b: b.model.A, osc, osc.model.A / rho)
+
+    say("PS (path -> pelvis rotations)")
+    feats = [np.asarray(path_features(preset, t.main, t.full, t.psi, fps)) for t in trials]
+    ps_u = [np.asarray(ps_input(preset, t.full, f)) for t, f in zip(trials, feats)]
+    ps_y = [np.asarray(ps_target(preset, t.pelvis_R, t.psi)) for t in trials]
+    ps, ps_x0 = fit_block(ps_u, ps_y, o[0], h[0], stable=stab, max_radius=rmax)
+    ps_gen = [np.asarray(ps.run(u, x0)) for u, x0 in zip(ps_u, ps_x0)]  # section IV.2
+
+    chain_u = []
+    for t, out, f in zip(trials, ps_gen, feats):
+        R = np.asarray(pelvis_rotation(preset, out, t.psi))
+        chain_u.append(np.asarray(leg_trunk_input(preset, out, R, f)))
+
+    def fit_chain(k, full_inputs):
+        """Identify (and optionally refine) chain k on the columns of its inputs it uses."""
+        say(f"{CHAIN_NAMES[k]} ({spec.chains[k][0]})")
+        us = [u[:, list(chain_columns(preset, k))] for u in full_inputs]
+        ys = [t.chains[k] for t in trials]
+        b, x0 = fit_block(us, ys, o[1 + k], h[1 + k], stable=stab, max_radius=rmax)
+        if refine:
+            say(f"refining {CHAIN_NAMES[k]}")
+            b, x0 = _refine_block(b, us, ys, x0, rmax)
+        return b, x0, us
+
+    legs_trunk = [fit_chain(k, chain_u) for k in range(3)]
+    trunk, trunk_x0, trunk_u = legs_trunk[2]
+    lo, hi = _neck_columns(spec)
+    neck_gen = [np.asarray(trunk.run(u, x0))[:, lo:hi] for u, x0 in zip(trunk_u, trunk_x0)]
+    arm_u = [np.asarray(arm_input(n, f)) for n, f in zip(neck_gen, feats)]
+    arms = [fit_chain(k, arm_u) for k in (3, 4)]
+    blocks = [b for b, _, _ in legs_trunk + arms]
+
+    speeds = [np.linalg.norm(np.diff(t.main[:, [0, 2]], axis=0), axis=1).mean() * fps for t in trials]
+    return LocomotionModel(
+        ps=ps,
+        chains=tuple(blocks),
+        oscillation=osc,
+        pelvis_height=jnp.asarray(np.mean([t.full[:, 1].mean() for t in trials])),
+        walking_speed=jnp.asarray(float(np.mean(speeds))),
+        skeleton=_writable_skeleton(motions[0].skeleton),
+        spec=spec,
+        preset=preset,
+        frame_time=motions[0].frame_time,
+    )
+
+
+def _writable_skeleton(sk: Skeleton) -> Skeleton:
+    """``sk`` with three rotation channels on every joint (and positions on the root).
+
+    ASF bones without DOFs (e.g. lhipjoint) come in with no channels; BVH readers differ
+    in how they take ``CHANNELS 0``, so synthesised walks are written with a full set.
+    """
+    rot = ("Zrotation", "Yrotation", "Xrotation")
+    pos = ("Xposition", "Yposition", "Zposition")
+    channels = []
+    for j, ch in enumerate(sk.channels):
+        r = tuple(c for c in ch if c.endswith("rotation"))
+        p = tuple(c for c in ch if c.endswith("position"))
+        if j == 0 and len(p) != 3:
+            p = pos
+        channels.append(p + (r if len(r) == 3 else rot))
+    return sk.replace(channels=tuple(channels))
+
+
+def _neck_columns(spec) -> tuple[int, int]:
+    cols = spec.lower_neck_columns
+    return cols.start, cols.stop
+
+
+#: Weight of the pull toward the subspace estimate during refinement (``locojax.refine``'s
+#: ``regularisation``, in normalised units): five short trials are few data for an
+#: output-error fit of every entry of A, B, C, D. Chosen on leave-one-out folds of
+#: subject 07 (so mildly optimistic): 1e-2 over-fits (07_08: 71.2 % -> 69.6 % held out),
+#: 1 gives 74.9 % -> 75.6 % mean held-out VAF over the six folds (76.0 % when chosen), 10
+#: pulls back too hard.
+REFINE_REGULARISATION = 1.0
+#: Levenberg-Marquardt steps per chain. The chains' output-error fits are large-residual
+#: problems on which Gauss-Newton curvature converges slowly: at 200 steps they are still
+#: creeping down, and stopping early regularises. Held-out mean VAF over the six folds
+#: (chosen on them, so mildly optimistic): 10 steps 76.2 %, 15 76.5 %, 25 76.6 %,
+#: 50 76.3 %, 100 76.8 %, 200 75.6 %; 25 keeps the plateau at an eighth of the time.
+REFINE_MAX_STEPS = 25
+
+
+def _refine_block(b: Block, us, ys, x0s, max_radius):
+    """Output-error refinement of one block on the training trials.
+
+    Runs before any downstream block is identified, so that the arms are identified
+    and refined on the lower-neck output of the *refined* trunk.
+    """
+    from .._refine import refine
+
+    u = [b.normalise(jnp.asarray(x)) for x in us]
+    y = [jnp.asarray(x) - b.y_mean[None, :] for x in ys]
+    res = refine(
+        b.model,
+        u,
+        y,
+        x0=jnp.stack(x0s),
+        max_radius=max_radius,
+        regularisation=REFINE_REGULARISATION,
+        max_steps=REFINE_MAX_STEPS,
+        throw=False,
+    )
+    return eqx.tree_at(lambda blk: (blk.model, blk.x0), b, (res.model, res.x0[0])), list(res.x0)

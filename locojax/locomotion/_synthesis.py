@@ -1,0 +1,252 @@
+"""Synthesis: path -> PS -> the five-chain cascade -> a Motion, for one path or a batch."""
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .. import chains as _chains
+from .. import rotations as _rot
+from .._statespace import StateSpace, simulate
+from .._x0 import estimate_x0
+from ..io import Motion
+from ._block import Block, affine
+from ._features import (
+    chain_columns,
+    from_heading_frame,
+    leg_trunk_input,
+    path_features,
+    pelvis_rotation,
+    ps_input,
+    ps_target,
+)
+from ._model import LocomotionModel
+from ._paths import heading_from_path, split_path
+from ._preset import Preset
+
+
+def _scatter_columns(M, cols, width):
+    """M (rows, len(cols) + 1) acting on [u[cols]; 1] -> acting on [u (width); 1]."""
+    out = jnp.zeros((M.shape[0], width + 1), M.dtype)
+    return out.at[:, jnp.array(cols, dtype=int)].set(M[:, :-1]).at[:, -1].set(M[:, -1])
+
+
+def chain_cascade(model_chains: tuple["Block", ...], neck: tuple[int, int], preset: "Preset", width: int) -> StateSpace:
+    r"""S1..S5 as one linear system: input w = [chain input (width); 1], output all five chains.
+
+    The arms are driven by the trunk's lower-neck output (and the phase features,
+    channels 3.. of the chain input), which is linear in the trunk state and w, so the
+    cascade is block lower-triangular,
+
+        A = [[A1, 0, 0, 0, 0], [0, A2, 0, 0, 0], [0, 0, A3, 0, 0],
+             [0, 0, G4 C3n, A4, 0], [0, 0, G5 C3n, 0, A5]],
+
+    where G_a maps the neck channels into arm a's state. Its spectral radius is the
+    largest of the five, and one ``lax.scan`` rolls out all five chains at once.
+    Every block's input normalisation and output mean are folded into B, D via the
+    constant channel of w.
+    """
+    lo, hi = neck
+    trunk = model_chains[2]
+    _, D3 = affine(trunk)
+    D3 = _scatter_columns(D3, chain_columns(preset, 2), width)
+    ns = [b.model.nstates for b in model_chains]
+    ps_ = [b.model.noutputs for b in model_chains]
+    so, po = np.cumsum([0] + ns), np.cumsum([0] + ps_)
+    dt = trunk.model.A.dtype  # float32 in batch synthesis: keep it
+    A = jnp.zeros((so[-1], so[-1]), dt)
+    B = jnp.zeros((so[-1], width + 1), dt)
+    C = jnp.zeros((po[-1], so[-1]), dt)
+    D = jnp.zeros((po[-1], width + 1), dt)
+    t3 = slice(so[2], so[3])
+    for k, b in enumerate(model_chains):
+        xs, ys = slice(so[k], so[k + 1]), slice(po[k], po[k + 1])
+        Bk, Dk = affine(b)
+        A = A.at[xs, xs].set(b.model.A)
+        C = C.at[ys, xs].set(b.model.C)
+        if k < 3:
+            cols = chain_columns(preset, k)
+            B = B.at[xs].set(_scatter_columns(Bk, cols, width))
+            D = D.at[ys].set(_scatter_columns(Dk, cols, width))
+            continue
+        # arm input a = F_x x3 + F_w w (physical units)
+        fx, fw = [], []
+        if preset.pelvis_inputs[k]:
+            fx.append(trunk.model.C[lo:hi])
+            fw.append(D3[lo:hi])
+        if preset.phase_inputs[k]:
+            h2 = 2 * preset.harmonics
+            fx.append(jnp.zeros((h2, trunk.model.nstates), dt))
+            fw.append(jnp.eye(h2, width + 1, 3, dtype=dt))
+        F_x, F_w = jnp.concatenate(fx, axis=0), jnp.concatenate(fw, axis=0)
+        e_const = jnp.eye(1, width + 1, width, dtype=dt)
+        A = A.at[xs, t3].set(Bk[:, :-1] @ F_x)
+        C = C.at[ys, t3].set(Dk[:, :-1] @ F_x)
+        B = B.at[xs].set(Bk[:, :-1] @ F_w + Bk[:, -1:] * e_const)
+        D = D.at[ys].set(Dk[:, :-1] @ F_w + Dk[:, -1:] * e_const)
+    return StateSpace(A, B, C, D)
+
+
+def _with_one(u):
+    return jnp.concatenate([u, jnp.ones((u.shape[0], 1), u.dtype)], axis=1)
+
+
+def _split_outputs(y, model_chains):
+    p = np.cumsum([0] + [b.model.noutputs for b in model_chains])
+    return tuple(y[:, p[k] : p[k + 1]] for k in range(len(model_chains)))
+
+
+def drive(model: LocomotionModel, main, full, fps, n_fit: int = 0, recorded=None):
+    """Path -> PS -> chains; the one pipeline synthesis and evaluation share.
+
+    ``full`` None means an artificial path: the oscillator adds the zig-zag. With
+    ``recorded`` (pelvis rotations and chain outputs of a trial) the initial states of
+    PS and of the chains are fitted to its first ``n_fit`` frames (eq. 16); otherwise
+    the stored defaults are used. Returns the full path, heading, pelvis rotations and
+    the five chain exp-map arrays. JAX-traceable (jit, vmap).
+    """
+    preset = model.preset
+    T = main.shape[0]
+    psi = heading_from_path(main)
+    if full is None:
+        zig = model.oscillation.run(jnp.zeros((T, 0), main.dtype))
+        full = main + from_heading_frame(zig, psi)
+    feats = path_features(preset, main, full, psi, fps)
+    ps_in = ps_input(preset, full, feats)
+    ps_x0 = None
+    if recorded is not None:
+        target = ps_target(preset, recorded[0], psi)
+        ps_x0 = model.ps.initial_state(ps_in[:n_fit], target[:n_fit])
+    ps_out = model.ps.run(ps_in, ps_x0)
+    pelvis_R = pelvis_rotation(preset, ps_out, psi)
+    w = _with_one(leg_trunk_input(preset, ps_out, pelvis_R, feats))
+    cascade = chain_cascade(model.chains, model.neck_columns, preset, w.shape[1] - 1)
+    if recorded is not None:
+        y_rec = jnp.concatenate(recorded[1], axis=1)
+        x0 = estimate_x0(cascade, w[:n_fit], y_rec[:n_fit])
+    else:
+        x0 = jnp.concatenate([b.x0 for b in model.chains])
+    y = simulate(cascade, w, x0)
+    return full, psi, pelvis_R, _split_outputs(y, model.chains)
+
+
+def _resample(x: np.ndarray, src_fps: float, dst_fps: float) -> np.ndarray:
+    """Linear resampling along time (exp-maps are smooth, so linear is adequate)."""
+    if math.isclose(src_fps, dst_fps):
+        return x
+    t_src = np.arange(x.shape[0]) / src_fps
+    t_dst = np.arange(int(math.floor(t_src[-1] * dst_fps)) + 1) / dst_fps
+    flat = x.reshape(x.shape[0], -1)
+    out = np.stack([np.interp(t_dst, t_src, flat[:, j]) for j in range(flat.shape[1])], axis=1)
+    return out.reshape((len(t_dst),) + x.shape[1:])
+
+
+def _check_path(path, name="path") -> np.ndarray:
+    p = np.asarray(path, np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"{name} must be a (time, 3) array of pelvis positions in metres, got shape {p.shape}")
+    if p.shape[0] < 4:
+        raise ValueError(f"{name} needs at least 4 samples, got {p.shape[0]}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return p
+
+
+def synthesize(model: LocomotionModel, path, *, real: bool = False, fps: float | None = None) -> Motion:
+    """A walk along ``path``: a (time, 3) pelvis path in metres sampled at the model's rate.
+
+    ``real=False`` (an artificial path: line, arc, Bezier, polyline) takes the path as the
+    intended path Xbar and adds the oscillation model's zig-zag; ``real=True`` (a
+    recorded pelvis path, see ``real_path_from_motion``) splits it into Xbar + Xtilde
+    (eq. 19-20) and uses it as is. ``fps`` resamples the output (default: the model's).
+    Returns a :class:`Motion` on the model's skeleton.
+    """
+    p = _check_path(path)
+    main, full = (split_path(p, model.fps)[0], p) if real else (p, None)
+    full, psi, pelvis_R, outs = _drive_jit(model, jnp.asarray(main), None if full is None else jnp.asarray(full))
+    return _to_motion(model, np.asarray(full), np.asarray(pelvis_R), [np.asarray(o) for o in outs], fps)
+
+
+@eqx.filter_jit
+def _drive_jit(model, main, full):
+    return drive(model, main, full, model.fps)
+
+
+def _to_motion(model, full, pelvis_R, outs, fps) -> Motion:
+    pelvis_v = np.asarray(_rot.make_expmap_continuous(_rot.matrix_to_expmap(pelvis_R)))
+    dst = model.fps if fps is None else float(fps)
+    if not dst > 0:
+        raise ValueError(f"fps must be positive, got {fps}")
+    full, pelvis_v = _resample(full, model.fps, dst), _resample(pelvis_v, model.fps, dst)
+    outs = [_resample(o, model.fps, dst) for o in outs]
+    data = _chains.ChainData(
+        pelvis_position=full,
+        pelvis_rotation=pelvis_v,
+        chains=tuple(outs),
+        lower_neck=outs[2][:, model.spec.lower_neck_columns],
+        frame_time=1.0 / dst,
+    )
+    return _chains.chains_to_motion(data, model.spec, model.skeleton)
+
+
+def synthesize_batch(
+    model: LocomotionModel, paths: Float[Array, "batch time 3"], *, dtype=jnp.float32, chunk: int | None = None
+):
+    """Many characters at once: artificial paths (batch, time, 3) -> joint Euler angles.
+
+    One jit-compiled, vmapped call rolls out the oscillator, PS and the five chains for
+    every path and converts every chain joint's exp-map to Euler angles in its BVH
+    channel order. Runs in ``dtype`` (float32 by default: synthesis needs no float64).
+    ``chunk`` (paths per chunk, default: the whole batch) bounds peak memory: inside the
+    same jitted call the batch is processed ``chunk`` paths at a time (``lax.map`` over
+    vmapped chunks), with the same results. Unchunked, the per-frame intermediates take
+    about 4 MiB per float32 path of 1200 frames (measured: +1 GiB RSS for 256 paths), so
+    use e.g. ``chunk=256`` for thousands of paths.
+    Returns ``(full_paths (B, T, 3), pelvis_euler (B, T, 3), chain_euler)`` with
+    ``chain_euler`` a tuple of five (B, T, joints, 3) arrays, in degrees.
+    """
+    paths = jnp.asarray(paths)
+    if paths.ndim != 3 or paths.shape[2] != 3:
+        raise ValueError(f"paths must have shape (batch, time, 3), got {paths.shape}")
+    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
+        raise ValueError(f"chunk must be a positive int (paths per chunk) or None, got {chunk!r}")
+    cast = jax.tree_util.tree_map(lambda a: a.astype(dtype) if eqx.is_inexact_array(a) else a, model)
+    return _batch_jit(cast, paths.astype(dtype), chunk)
+
+
+@eqx.filter_jit
+def _batch_jit(model, paths, chunk=None):
+    orders = euler_orders(model)
+
+    def one(main):
+        full, psi, pelvis_R, outs = drive(model, main, None, model.fps)
+        pelvis = _rot.matrix_to_euler(pelvis_R, orders[0], degrees=True)
+        chains = tuple(
+            jnp.stack(
+                [_rot.expmap_to_euler(o[:, 3 * j : 3 * j + 3], order, degrees=True) for j, order in enumerate(chain)],
+                axis=1,
+            )
+            for o, chain in zip(outs, orders[1:])
+        )
+        return full, pelvis, chains
+
+    if chunk is None or chunk >= paths.shape[0]:
+        return jax.vmap(one)(paths)
+    # lax.map vmaps `one` over `chunk` paths at a time (and the remainder once), so only
+    # one chunk's intermediates are live; the stacked outputs are the same arrays.
+    return jax.lax.map(one, paths, batch_size=chunk)
+
+
+def euler_orders(model) -> tuple:
+    """Rotation channel order of the pelvis, and of every joint of each chain."""
+    sk = model.skeleton
+
+    def order(name):
+        letters = "".join(c[0] for c in sk.channels[sk.index(name)] if c.endswith("rotation"))
+        return letters if len(letters) == 3 else "ZYX"
+
+    return (order(model.spec.pelvis),) + tuple(tuple(order(j) for j in joints) for _, joints in model.spec.chains)
+
