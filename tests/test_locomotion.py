@@ -85,13 +85,13 @@ def _separately(model_chains, neck, preset, w, x0s):
         cols = list(loco._features.chain_columns(preset, k))
         outs.append(model_chains[k].run(w[:, cols], x0s[k]))
     neck_out = outs[2][:, neck[0] : neck[1]]
-    h2 = 2 * preset.harmonics
+    nf = preset.n_features
     for k in (3, 4):
         parts = []
         if preset.pelvis_inputs[k]:
             parts.append(neck_out)
         if preset.phase_inputs[k]:
-            parts.append(w[:, 3 : 3 + h2])
+            parts.append(w[:, 3 : 3 + nf])
         outs.append(model_chains[k].run(jnp.concatenate(parts, axis=1), x0s[k]))
     return outs
 
@@ -126,7 +126,7 @@ def _cascade_case(request, pretrained):
 @pytest.mark.parametrize("case", ["pretrained", "random_paper"])
 def test_chain_cascade_equals_blocks_simulated_separately(case, pretrained):
     blocks, neck, preset = _cascade_case(case, pretrained)
-    width = 3 + 2 * preset.harmonics if preset.pelvis_frame == "heading" else 3
+    width = 3 + preset.n_features
     rng = np.random.default_rng(1)
     T = 200
     w = jnp.asarray(rng.standard_normal((T, width)))

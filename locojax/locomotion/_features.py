@@ -7,7 +7,7 @@ vector (x, y, z) has components (forward, left, up).
 import jax.numpy as jnp
 
 from .. import rotations as _rot
-from ._paths import gait_phase, phase_features
+from ._paths import phase_features
 from ._preset import Preset
 
 
@@ -31,12 +31,19 @@ def from_heading_frame(local, psi):
     return jnp.stack([f * s + l * c, up, f * c - l * s], axis=1)
 
 
-def path_features(preset: Preset, main, full, psi, fps):
-    """Stride-phase features of a path (heading preset), or none (the paper's)."""
+def path_features(preset: Preset, phase, speed, turn, speed_ref):
+    """Inputs the path gives the blocks: none (the paper's preset) or, heading-relative,
+    the stride harmonics z = [cos k phi, sin k phi] (k = 1..harmonics) and, with
+    ``preset.speed_inputs``, their speed modulation dv z (dv = v / v_ref - 1, so stride
+    length and arm swing can grow with speed), dv, the turn rate (rad/s) and the lateral
+    acceleration v * turn rate (m/s^2, what leaning into a turn balances)."""
     if preset.pelvis_frame == "absolute":
-        return jnp.zeros((main.shape[0], 0), main.dtype)
-    lateral = to_heading_frame(full - main, psi)[:, 1]
-    return phase_features(gait_phase(lateral, fps), preset.harmonics)
+        return jnp.zeros((phase.shape[0], 0), phase.dtype)
+    z = phase_features(phase, preset.harmonics)
+    if not preset.speed_inputs:
+        return z
+    dv = (speed / speed_ref - 1.0)[:, None]
+    return jnp.concatenate([z, dv * z, dv, turn[:, None], (speed * turn)[:, None]], axis=1)
 
 
 def ps_input(preset: Preset, full, feats):
@@ -71,13 +78,13 @@ def arm_input(neck, feats):
     return jnp.concatenate([neck, feats], axis=1)
 
 
-def chain_columns(preset: "Preset", k: int) -> tuple[int, ...]:
+def chain_columns(preset: Preset, k: int) -> tuple[int, ...]:
     """Columns of the full chain input that chain k (0-based) is driven by.
 
-    The full input of S1..S3 is [relative pelvis exp-map (3); phase features (2H)] in the
+    The full input of S1..S3 is [relative pelvis exp-map (3); path features] in the
     heading preset, [absolute pelvis exp-map (3)] in the paper's; the arms' is
-    [lower neck (3); phase features (2H)].
+    [lower neck (3); path features].
     """
     own = (0, 1, 2) if preset.pelvis_inputs[k] else ()
-    phase = tuple(range(3, 3 + 2 * preset.harmonics)) if preset.phase_inputs[k] else ()
-    return own + phase
+    feats = tuple(range(3, 3 + preset.n_features)) if preset.phase_inputs[k] else ()
+    return own + feats

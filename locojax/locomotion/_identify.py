@@ -23,6 +23,7 @@ from ._features import (
     to_heading_frame,
 )
 from ._model import LocomotionModel
+from ._gait import fit_gait, legs_phase, path_speed_turn
 from ._paths import heading_from_path, split_path
 from ._preset import CHAIN_NAMES, DEFAULT_PRESET, PRESETS, Preset
 
@@ -41,6 +42,10 @@ class TrialSignals:
     pelvis_R: np.ndarray  # (T, 3, 3) recorded pelvis rotation
     chains: tuple[np.ndarray, ...]  # five (T, 3k) exp-map arrays
     fps: float
+    zigzag: np.ndarray  # (T, 3) full - main in the heading frame (forward, left, up), m
+    speed: np.ndarray  # (T,) speed along the main path, m/s
+    turn: np.ndarray  # (T,) turn rate of the main path, rad/s
+    phase: np.ndarray  # (T,) stride phase from the legs, rad, unwrapped
 
 
 def trial_signals(motion: Motion, spec) -> TrialSignals:
@@ -48,9 +53,25 @@ def trial_signals(motion: Motion, spec) -> TrialSignals:
     fps = 1.0 / data.frame_time
     full = np.asarray(data.pelvis_position, np.float64)
     main, _ = split_path(full, fps)
-    psi = np.asarray(heading_from_path(main))
+    psi = heading_from_path(main)
+    speed, turn = path_speed_turn(jnp.asarray(main), psi, fps)
     pelvis_R = np.asarray(_rot.expmap_to_matrix(data.pelvis_rotation))
-    return TrialSignals(main, full, psi, pelvis_R, tuple(np.asarray(c, np.float64) for c in data.chains), fps)
+    sk = motion.skeleton
+    pos = motion.positions() * sk.metres_per_unit
+    toes = [sk.index(spec.chains[k][1][-1]) for k in (0, 1)]
+    separation = to_heading_frame(jnp.asarray(pos[:, toes[0]] - pos[:, toes[1]]), psi)[:, 0]
+    return TrialSignals(
+        main=main,
+        full=full,
+        psi=np.asarray(psi),
+        pelvis_R=pelvis_R,
+        chains=tuple(np.asarray(c, np.float64) for c in data.chains),
+        fps=fps,
+        zigzag=np.asarray(to_heading_frame(jnp.asarray(full - main), psi)),
+        speed=np.asarray(speed),
+        turn=np.asarray(turn),
+        phase=legs_phase(np.asarray(separation), fps),
+    )
 
 
 def _check_trials(motions: Sequence[Motion], spec) -> None:
@@ -107,18 +128,11 @@ def identify_locomotion(
     fps = trials[0].fps
     o, h, stab, rmax = preset.orders, preset.horizons, preset.stable, preset.max_radius
 
-    say("oscillation model (zig-zag)")
-    zig = [np.asarray(to_heading_frame(t.full - t.main, t.psi)) for t in trials]
-    osc, _ = fit_block([np.zeros((len(z), 0)) for z in zig], zig, o[6], h[6], stable=False, max_radius=rmax)
-    # An oscillator identified from a few seconds can come out with rho slightly above 1;
-    # it would then grow without bound over a long synthetic path, so its A is scaled
-    # back onto the unit circle (the zig-zag keeps its amplitude, it is not damped).
-    rho = float(osc.model.spectral_radius())
-    if rho > 1.0:
-        osc = eqx.tree_at(lambda b: b.model.A, osc, osc.model.A / rho)
+    say("gait (cadence law, stride phase, zig-zag)")
+    gait = fit_gait([t.phase for t in trials], [t.zigzag for t in trials], [t.speed for t in trials], fps, preset.harmonics)
 
     say("PS (path -> pelvis rotations)")
-    feats = [np.asarray(path_features(preset, t.main, t.full, t.psi, fps)) for t in trials]
+    feats = [np.asarray(path_features(preset, t.phase, t.speed, t.turn, gait.speed_ref)) for t in trials]
     ps_u = [np.asarray(ps_input(preset, t.full, f)) for t, f in zip(trials, feats)]
     ps_y = [np.asarray(ps_target(preset, t.pelvis_R, t.psi)) for t in trials]
     ps, ps_x0 = fit_block(ps_u, ps_y, o[0], h[0], stable=stab, max_radius=rmax)
@@ -148,11 +162,11 @@ def identify_locomotion(
     arms = [fit_chain(k, arm_u) for k in (3, 4)]
     blocks = [b for b, _, _ in legs_trunk + arms]
 
-    speeds = [np.linalg.norm(np.diff(t.main[:, [0, 2]], axis=0), axis=1).mean() * fps for t in trials]
+    speeds = [t.speed.mean() for t in trials]
     return LocomotionModel(
         ps=ps,
         chains=tuple(blocks),
-        oscillation=osc,
+        gait=gait,
         pelvis_height=jnp.asarray(np.mean([t.full[:, 1].mean() for t in trials])),
         walking_speed=jnp.asarray(float(np.mean(speeds))),
         skeleton=_writable_skeleton(motions[0].skeleton),

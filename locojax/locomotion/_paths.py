@@ -145,9 +145,11 @@ class Line:
     """Straight segment of ``length`` metres along the current heading."""
 
     length: float
+    speed: float | None = None
 
     def __post_init__(self):
         _check_positive("line length (m)", self.length)
+        _check_speed(self.speed)
 
     def trace(self, p, h):
         return _trace_line(p, h, self.length), h
@@ -159,9 +161,11 @@ class Arc:
 
     radius: float
     angle_deg: float
+    speed: float | None = None
 
     def __post_init__(self):
         _check_positive("arc radius (m)", self.radius)
+        _check_speed(self.speed)
         if not math.isfinite(self.angle_deg) or self.angle_deg == 0.0:
             raise PathSpecError(f"arc angle (degrees) must be finite and non-zero, got {self.angle_deg}")
 
@@ -179,8 +183,10 @@ class Bezier:
     """
 
     points: tuple[tuple[float, float], ...]
+    speed: float | None = None
 
     def __post_init__(self):
+        _check_speed(self.speed)
         if len(self.points) == 0 or len(self.points) % 3 != 0:
             raise PathSpecError(
                 f"bezier needs 3 control points per cubic segment after the start, got {len(self.points)}"
@@ -202,8 +208,10 @@ class Polyline:
 
     points: tuple[tuple[float, float], ...]
     corner_radius: float = DEFAULT_CORNER_RADIUS
+    speed: float | None = None
 
     def __post_init__(self):
+        _check_speed(self.speed)
         if len(self.points) == 0:
             raise PathSpecError("polyline needs at least one point after the start")
         _check_finite("polyline point", np.asarray(self.points, dtype=np.float64))
@@ -222,6 +230,11 @@ Segment = Line | Arc | Bezier | Polyline
 def _check_positive(what: str, value: float) -> None:
     if not math.isfinite(value) or value <= 0:
         raise PathSpecError(f"{what} must be a positive finite number, got {value}")
+
+
+def _check_speed(speed: float | None) -> None:
+    if speed is not None and (not math.isfinite(speed) or speed <= 0):
+        raise PathSpecError(f"segment speed (m/s) must be a positive finite number, got {speed}")
 
 
 def _check_finite(what: str, values: np.ndarray) -> None:
@@ -246,6 +259,7 @@ _USAGE = {
     "bezier": "bezier x1 z1 x2 z2 x3 z3 [x4 z4 x5 z5 x6 z6 ...] (local left/forward metres)",
     "polyline": "polyline [r=CORNER_RADIUS_M] x1 z1 [x2 z2 ...] (local left/forward metres)",
 }
+_USAGE = {k: v + "; optionally @SPEED_M_S at the end" for k, v in _USAGE.items()}
 
 
 def parse_path_spec(spec: str) -> list[Segment]:
@@ -259,6 +273,10 @@ def parse_path_spec(spec: str) -> list[Segment]:
       points in local (left, forward) metres of the walker at the segment start;
     - ``polyline [r=R] x1 z1 [x2 z2 ...]``: a polyline through local points, corners
       rounded with radius ``R`` (default 0.5 m).
+
+    Any segment may end with ``@V``: walk it at ``V`` m/s (e.g. ``"line 3 @1.6; arc 2 90"``);
+    segments without one take the path's speed. Speed changes are ramped (see
+    `path_from_segments`).
 
     Raises ``PathSpecError`` (a ``ValueError``) naming the offending segment for an empty
     spec, an unknown keyword, a non-numeric token, a wrong count of numbers, or a zero or
@@ -281,13 +299,21 @@ def parse_path_spec(spec: str) -> list[Segment]:
             )
         corner = DEFAULT_CORNER_RADIUS
         numbers = []
+        speed = None
         for tok in tokens[1:]:
+            if tok.startswith("@"):
+                if speed is not None:
+                    raise PathSpecError(f"{where}: give one speed per segment, got a second {tok!r}")
+                speed = _number(tok[1:], tok, where)
+                if speed <= 0:
+                    raise PathSpecError(f"{where}: speed {tok!r} must be positive (m/s), e.g. @1.3")
+                continue
             if keyword == "polyline" and tok.lower().startswith("r="):
                 corner = _number(tok[2:], tok, where)
                 continue
             numbers.append(_number(tok, tok, where))
         try:
-            segments.append(_make_segment(keyword, numbers, corner, where))
+            segments.append(dataclasses.replace(_make_segment(keyword, numbers, corner, where), speed=speed))
         except PathSpecError as err:
             if str(err).startswith(where):
                 raise
@@ -339,23 +365,50 @@ def _check_sampling(speed: float, fps: float, height: float) -> None:
         raise ValueError(f"height (m) must be finite, got {height!r}")
 
 
-def _resample(trace: np.ndarray, speed: float, fps: float, height: float) -> np.ndarray:
-    """Resample a dense ground-plane curve (N, 2) at arc length steps speed / fps."""
+#: Longest speed ramp (m of arc length) between segments walked at different speeds.
+SPEED_RAMP_M = 1.0
+
+
+def _resample(trace: np.ndarray, ends: np.ndarray, speeds: np.ndarray, fps: float, height: float) -> np.ndarray:
+    """Resample a dense ground-plane curve (N, 2) at one frame per 1 / fps seconds.
+
+    ``ends`` are the arc lengths (m) where the segments end, ``speeds`` their speeds
+    (m/s). The speed along the arc length is piecewise constant with linear ramps of up to
+    `SPEED_RAMP_M` (at most half the shorter neighbour) centred on each change; the
+    time to reach arc length s is t(s) = int_0^s ds' / v(s'), and frame k lies at
+    t(s) = k / fps.
+    """
     steps = np.linalg.norm(np.diff(trace, axis=0), axis=1)
     keep = np.concatenate([[True], steps > 1e-12])  # np.interp needs increasing abscissae
     trace = trace[keep]
     s = np.concatenate([[0.0], np.cumsum(steps[keep[1:]])])
-    ds = speed / fps
-    n = int(math.floor(s[-1] / ds + 1e-9)) + 1
+    starts = np.concatenate([[0.0], ends[:-1]])
+    knots, values = [0.0], [speeds[0]]
+    for k in range(1, len(speeds)):
+        if speeds[k] == speeds[k - 1]:
+            continue
+        half = 0.5 * min(SPEED_RAMP_M, 0.5 * (ends[k - 1] - starts[k - 1]), 0.5 * (ends[k] - starts[k]))
+        knots += [ends[k - 1] - half, ends[k - 1] + half]
+        values += [speeds[k - 1], speeds[k]]
+    knots.append(s[-1])
+    values.append(speeds[-1])
+    v = np.interp(s, knots, values)
+    t = np.concatenate([[0.0], np.cumsum(np.diff(s) * 0.5 * (1.0 / v[1:] + 1.0 / v[:-1]))])
+    n = int(math.floor(t[-1] * fps + 1e-9)) + 1
     if n < 2:
         raise ValueError(
-            f"path of {s[-1]:.3g} m is shorter than one frame step ({ds:.3g} m at speed "
-            f"{speed} m/s and {fps} fps); make it longer"
+            f"path of {s[-1]:.3g} m is shorter than one frame step ({speeds[0] / fps:.3g} m at speed "
+            f"{speeds[0]} m/s and {fps} fps); make it longer"
         )
-    sk = ds * np.arange(n)
+    sk = np.interp(np.arange(n) / fps, t, s)
     x = np.interp(sk, s, trace[:, 0])
     z = np.interp(sk, s, trace[:, 1])
     return np.stack([x, np.full(n, float(height)), z], axis=1)
+
+
+def _resample_uniform(trace: np.ndarray, speed: float, fps: float, height: float) -> np.ndarray:
+    length = float(np.linalg.norm(np.diff(trace, axis=0), axis=1).sum())
+    return _resample(trace, np.array([length]), np.array([float(speed)]), fps, height)
 
 
 def path_from_segments(
@@ -369,8 +422,9 @@ def path_from_segments(
 ) -> Float[np.ndarray, "time 3"]:
     """Chain ``segments`` from ``start`` = (x, z) m and ``heading`` (rad) into a path.
 
-    Returns a ``(time, 3)`` float64 numpy array of ``[x, height, z]`` samples spaced by
-    ``speed / fps`` metres of arc length (uniform speed), starting exactly at ``start``.
+    Returns a ``(time, 3)`` float64 numpy array of ``[x, height, z]`` samples, one per
+    ``1 / fps`` seconds, walked at ``speed`` m/s, or at a segment's own ``speed`` where it
+    has one (changes ramped over up to `SPEED_RAMP_M`), starting exactly at ``start``.
     The last sample lies within one step of the end of the curve.
     """
     _check_sampling(speed, fps, height)
@@ -378,12 +432,15 @@ def path_from_segments(
         raise ValueError("segments is empty; give at least one segment")
     p = np.asarray(start, dtype=np.float64).reshape(2)
     h = float(heading)
-    pieces = []
+    pieces, ends, speeds, length = [], [], [], 0.0
     for seg in segments:
         pts, h = seg.trace(p, h)
+        length += float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
         pieces.append(pts if not pieces else pts[1:])
+        ends.append(length)
+        speeds.append(speed if seg.speed is None else seg.speed)
         p = pts[-1]
-    return _resample(np.concatenate(pieces), speed, fps, height)
+    return _resample(np.concatenate(pieces), np.asarray(ends), np.asarray(speeds, dtype=np.float64), fps, height)
 
 
 def path_from_spec(
@@ -395,7 +452,8 @@ def path_from_spec(
     start: tuple[float, float] = (0.0, 0.0),
     heading: float = 0.0,
 ) -> Float[np.ndarray, "time 3"]:
-    """The path described by ``spec`` (see `parse_path_spec`), sampled at uniform speed.
+    """The path described by ``spec`` (see `parse_path_spec`), walked at ``speed`` m/s
+    except where a segment gives its own (``@V``).
 
     Example: ``path_from_spec("line 3; arc 1.5 90; line 2", speed=1.3, fps=120)`` walks
     3 m along +z, turns left (towards +x) along a quarter circle of radius 1.5 m, then
@@ -435,7 +493,7 @@ def bezier_path(
         )
     _check_finite("bezier control point", ctrl)
     _check_sampling(speed, fps, height)
-    return _resample(_trace_bezier(ctrl), speed, fps, height)
+    return _resample_uniform(_trace_bezier(ctrl), speed, fps, height)
 
 
 def polyline_path(
@@ -459,7 +517,7 @@ def polyline_path(
         raise ValueError(f"corner_radius (m) must be >= 0, got {corner_radius}")
     _check_distinct(pts)
     _check_sampling(speed, fps, height)
-    return _resample(_trace_polyline(pts, float(corner_radius))[0], speed, fps, height)
+    return _resample_uniform(_trace_polyline(pts, float(corner_radius))[0], speed, fps, height)
 
 
 def path_length(path: Float[np.ndarray, "time 3"]) -> float:

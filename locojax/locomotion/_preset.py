@@ -10,18 +10,21 @@ class Preset:
     """Identification settings of a locomotion model.
 
     Attributes:
-        name: ``"paper"`` or ``"heading"`` (or your own).
+        name: ``"gait"``, ``"heading"``, ``"paper"`` (or your own).
         pelvis_frame: ``"absolute"`` (the paper) or ``"heading"`` (pelvis rotations
             relative to the path heading).
-        orders: model orders of PS, S1..S5 and the oscillator (the paper: 10, 10, 15,
-            15, 10, 10, 10).
-        horizons: PO-MOESP block rows for the same seven models.
-        phase_inputs: per chain S1..S5, whether it is also driven by the stride-phase
-            features [cos k phi, sin k phi], k = 1..harmonics, where phi is the phase of
-            the pelvis's lateral sway (``gait_phase``), computable from any path.
+        orders: model orders of PS and S1..S5 (the paper: 10, 10, 15, 15, 10, 10; its
+            oscillation model is the gait generator of ``_gait.py``, whose order is
+            ``2 * harmonics``).
+        horizons: PO-MOESP block rows for the same six models.
+        phase_inputs: per chain S1..S5, whether it is also driven by the path features
+            (the stride harmonics [cos k phi, sin k phi], k = 1..harmonics, and with
+            ``speed_inputs`` the speed and turning features, see
+            ``_features.path_features``), computable from any path.
         pelvis_inputs: per chain S1..S5, whether it is driven by the PS output (S1..S3;
             the pelvis rotation) or the lower-neck output of S3 (S4, S5), as in the paper.
         harmonics: number of stride harmonics in the phase features.
+        speed_inputs: add speed and turning to the path features (heading frame only).
         stable: enforce spectral radius <= ``max_radius`` on PS and S1..S5.
         max_radius: the stability bound.
     """
@@ -33,6 +36,7 @@ class Preset:
     phase_inputs: tuple[bool, ...]
     pelvis_inputs: tuple[bool, ...] = (True,) * 5
     harmonics: int = 3
+    speed_inputs: bool = False
     stable: bool = True
     max_radius: float = 0.999
 
@@ -47,11 +51,20 @@ class Preset:
             raise ValueError("Preset: every chain needs pelvis/neck inputs, phase inputs or both")
         if self.harmonics < 1:
             raise ValueError(f"Preset.harmonics must be >= 1, got {self.harmonics}")
-        if len(self.orders) != 7 or len(self.horizons) != 7:
-            raise ValueError("Preset.orders and Preset.horizons need 7 entries: PS, S1..S5, oscillation")
+        if self.speed_inputs and self.pelvis_frame == "absolute":
+            raise ValueError("Preset: speed_inputs need pelvis_frame='heading'")
+        if len(self.orders) != 6 or len(self.horizons) != 6:
+            raise ValueError("Preset.orders and Preset.horizons need 6 entries: PS, S1..S5")
         for n, s in zip(self.orders, self.horizons):
             if not 1 <= n < s:
                 raise ValueError(f"Preset: each order must satisfy 1 <= order < horizon, got {n} and {s}")
+
+    @property
+    def n_features(self) -> int:
+        """Number of path-feature columns (``_features.path_features``)."""
+        if self.pelvis_frame == "absolute":
+            return 0
+        return 2 * self.harmonics * (2 if self.speed_inputs else 1) + (3 if self.speed_inputs else 0)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -69,8 +82,8 @@ PRESETS = {
     "paper": Preset(
         name="paper",
         pelvis_frame="absolute",
-        orders=(10, 10, 15, 15, 10, 10, 10),
-        horizons=(20, 20, 20, 20, 20, 20, 20),
+        orders=(10, 10, 15, 15, 10, 10),
+        horizons=(20, 20, 20, 20, 20, 20),
         phase_inputs=(False,) * 5,
     ),
     # Heading-relative pelvis, stride-phase inputs. Orders and horizons chosen by
@@ -82,10 +95,11 @@ PRESETS = {
     "heading": Preset(
         name="heading",
         pelvis_frame="heading",
-        orders=(6, 6, 6, 2, 8, 8, 10),
-        horizons=(10, 10, 10, 6, 15, 15, 20),
+        orders=(6, 6, 6, 2, 8, 8),
+        horizons=(10, 10, 10, 6, 15, 15),
         phase_inputs=(True,) * 5,
         pelvis_inputs=(False, False, False, True, True),
     ),
 }
-DEFAULT_PRESET = "heading"
+PRESETS["gait"] = dataclasses.replace(PRESETS["heading"], name="gait", speed_inputs=True)
+DEFAULT_PRESET = "gait"

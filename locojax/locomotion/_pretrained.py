@@ -2,15 +2,16 @@
 
 from ._model import LocomotionModel
 
-PRETRAINED_FILE = "cmu07_walk.model"
+PRETRAINED_FILE = "cmu_walk.model"
 
 
 def load_pretrained() -> LocomotionModel:
-    """The model shipped with locojax: the default preset identified from CMU subject 07's
-    six walks (07_01 07_02 07_03 07_06 07_07 07_08). Regenerate it with::
+    """The model shipped with locojax: the default preset identified from CMU subject 16's
+    fifteen trials (straight walks at 0.7-1.7 m/s, veers and turns; see the data README).
+    Regenerate it with::
 
-        locojax identify ../shared/data/cmu/07/*.amc --asf ../shared/data/cmu/07/07.asf \\
-            --out locojax/data/cmu07_walk.model
+        locojax identify ../shared/data/cmu/16/*.amc --asf ../shared/data/cmu/16/16.asf \\
+            --out locojax/data/cmu_walk.model
 
     The data used in this project was obtained from mocap.cs.cmu.edu. The database was
     created with funding from NSF EIA-0196217.

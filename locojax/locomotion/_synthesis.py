@@ -17,6 +17,7 @@ from ._block import Block, affine
 from ._features import (
     chain_columns,
     from_heading_frame,
+    to_heading_frame,
     leg_trunk_input,
     path_features,
     pelvis_rotation,
@@ -24,6 +25,7 @@ from ._features import (
     ps_target,
 )
 from ._model import LocomotionModel
+from ._gait import path_speed_turn
 from ._paths import heading_from_path, split_path
 from ._preset import Preset
 
@@ -37,7 +39,7 @@ def _scatter_columns(M, cols, width):
 def chain_cascade(model_chains: tuple["Block", ...], neck: tuple[int, int], preset: "Preset", width: int) -> StateSpace:
     r"""S1..S5 as one linear system: input w = [chain input (width); 1], output all five chains.
 
-    The arms are driven by the trunk's lower-neck output (and the phase features,
+    The arms are driven by the trunk's lower-neck output (and the path features,
     channels 3.. of the chain input), which is linear in the trunk state and w, so the
     cascade is block lower-triangular,
 
@@ -78,9 +80,9 @@ def chain_cascade(model_chains: tuple["Block", ...], neck: tuple[int, int], pres
             fx.append(trunk.model.C[lo:hi])
             fw.append(D3[lo:hi])
         if preset.phase_inputs[k]:
-            h2 = 2 * preset.harmonics
-            fx.append(jnp.zeros((h2, trunk.model.nstates), dt))
-            fw.append(jnp.eye(h2, width + 1, 3, dtype=dt))
+            nf = preset.n_features
+            fx.append(jnp.zeros((nf, trunk.model.nstates), dt))
+            fw.append(jnp.eye(nf, width + 1, 3, dtype=dt))
         F_x, F_w = jnp.concatenate(fx, axis=0), jnp.concatenate(fw, axis=0)
         e_const = jnp.eye(1, width + 1, width, dtype=dt)
         A = A.at[xs, t3].set(Bk[:, :-1] @ F_x)
@@ -102,19 +104,23 @@ def _split_outputs(y, model_chains):
 def drive(model: LocomotionModel, main, full, fps, n_fit: int = 0, recorded=None):
     """Path -> PS -> chains; the one pipeline synthesis and evaluation share.
 
-    ``full`` None means an artificial path: the oscillator adds the zig-zag. With
+    ``full`` None means an artificial path: the gait generator gives the stride phase
+    from the path's speed and adds the zig-zag; otherwise the phase is estimated from
+    the recorded zig-zag ``full - main``. With
     ``recorded`` (pelvis rotations and chain outputs of a trial) the initial states of
     PS and of the chains are fitted to its first ``n_fit`` frames (eq. 16); otherwise
     the stored defaults are used. Returns the full path, heading, pelvis rotations and
     the five chain exp-map arrays. JAX-traceable (jit, vmap).
     """
     preset = model.preset
-    T = main.shape[0]
     psi = heading_from_path(main)
+    speed, turn = path_speed_turn(main, psi, fps)
     if full is None:
-        zig = model.oscillation.run(jnp.zeros((T, 0), main.dtype))
-        full = main + from_heading_frame(zig, psi)
-    feats = path_features(preset, main, full, psi, fps)
+        phase = model.gait.generate_phase(speed, fps)
+        full = main + from_heading_frame(model.gait.generate_zigzag(phase, speed), psi)
+    else:
+        phase = model.gait.phase_from_zigzag(to_heading_frame(full - main, psi), fps)
+    feats = path_features(preset, phase, speed, turn, model.gait.speed_ref)
     ps_in = ps_input(preset, full, feats)
     ps_x0 = None
     if recorded is not None:
@@ -155,17 +161,36 @@ def _check_path(path, name="path") -> np.ndarray:
     return p
 
 
+def check_speed(model: LocomotionModel, main, *, real: bool = False) -> None:
+    """ValueError unless the walking speed of ``main`` (m/s) is one the model can walk:
+    the speeds it was identified on, widened by ``_gait.SPEED_MARGIN`` at either end (the
+    cadence law and the chains' speed inputs extrapolate that far). Every frame of an
+    artificial path is checked; a recorded path, which may start from or stop to
+    standing, by its median speed."""
+    lo, hi = model.gait.allowed_speeds()
+    v = np.linalg.norm(np.diff(np.asarray(main)[:, [0, 2]], axis=0), axis=1) * model.fps
+    checked = np.array([np.median(v)]) if real else v
+    if checked.size and (checked.min() < lo or checked.max() > hi):
+        id_lo, id_hi = (float(x) for x in model.gait.speed_range)
+        what = f"median speed {checked[0]:.3g}" if real else f"speeds {checked.min():.3g}-{checked.max():.3g}"
+        raise ValueError(
+            f"path {what} m/s are outside what this model can walk: it was identified on "
+            f"{id_lo:.2f}-{id_hi:.2f} m/s and extrapolates to {lo:.2f}-{hi:.2f} m/s; choose a speed in that range"
+        )
+
+
 def synthesize(model: LocomotionModel, path, *, real: bool = False, fps: float | None = None) -> Motion:
     """A walk along ``path``: a (time, 3) pelvis path in metres sampled at the model's rate.
 
     ``real=False`` (an artificial path: line, arc, Bezier, polyline) takes the path as the
-    intended path Xbar and adds the oscillation model's zig-zag; ``real=True`` (a
+    intended path Xbar and adds the gait generator's zig-zag; ``real=True`` (a
     recorded pelvis path, see ``real_path_from_motion``) splits it into Xbar + Xtilde
     (eq. 19-20) and uses it as is. ``fps`` resamples the output (default: the model's).
     Returns a :class:`Motion` on the model's skeleton.
     """
     p = _check_path(path)
     main, full = (split_path(p, model.fps)[0], p) if real else (p, None)
+    check_speed(model, main, real=real)
     full, psi, pelvis_R, outs = _drive_jit(model, jnp.asarray(main), None if full is None else jnp.asarray(full))
     return _to_motion(model, np.asarray(full), np.asarray(pelvis_R), [np.asarray(o) for o in outs], fps)
 

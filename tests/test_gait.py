@@ -1,0 +1,110 @@
+"""The gait generator: cadence law, stride phase on the unit circle, zig-zag, speed checks.
+
+Independent references: analytic phases and zig-zags built here with numpy, the
+rotation-matrix recursion of the harmonic oscillator, and path geometry.
+"""
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import locojax.locomotion as loco
+from locojax.locomotion import _gait
+
+FPS = 120.0
+
+
+def _synthetic_trial(rng, v, f, seconds=4.0, phi0=0.3):
+    """A trial walking at v m/s with stride frequency f Hz: its phase and a zig-zag whose
+    surge runs at twice the stride rate and whose sway runs at the stride rate."""
+    t = np.arange(int(seconds * FPS)) / FPS
+    phi = phi0 + 2 * np.pi * f * t
+    zig = np.stack(
+        [0.012 * np.cos(2 * phi + 0.4), 0.015 * np.sin(phi), 0.009 * np.cos(2 * phi - 1.0)], axis=1
+    ) + 1e-4 * rng.standard_normal((t.size, 3))
+    return phi, zig, np.full(t.size, v)
+
+
+@pytest.fixture(scope="module")
+def gait():
+    rng = np.random.default_rng(0)
+    speeds = [0.8, 1.0, 1.2, 1.4, 1.7]
+    law = lambda v: 0.9 * (v / 1.2) ** 0.45  # noqa: E731
+    trials = [_synthetic_trial(rng, v, law(v), phi0=0.1 * k) for k, v in enumerate(speeds)]
+    return _gait.fit_gait(*(list(x) for x in zip(*trials)), FPS, harmonics=3), law
+
+
+def test_cadence_law_recovered_from_trials_at_several_speeds(gait):
+    g, law = gait
+    for v in (0.8, 1.1, 1.7):
+        assert float(g.stride_frequency(jnp.asarray(v))) == pytest.approx(law(v), rel=0.01)
+    assert float(g.exponent) == pytest.approx(0.45, abs=0.03)
+    assert np.allclose(np.asarray(g.speed_range), [0.8, 1.7])
+
+
+def test_one_speed_keeps_the_prior_exponent():
+    rng = np.random.default_rng(1)
+    trials = [_synthetic_trial(rng, 1.3, 0.92, phi0=k) for k in range(4)]
+    g = _gait.fit_gait(*(list(x) for x in zip(*trials)), FPS, harmonics=2)
+    assert float(g.exponent) == pytest.approx(_gait.CADENCE_EXPONENT_PRIOR, abs=1e-6)
+    assert float(g.stride_frequency(jnp.asarray(1.3))) == pytest.approx(0.92, rel=1e-3)
+
+
+def test_generated_phase_is_a_harmonic_oscillator_on_the_unit_circle(gait):
+    g, law = gait
+    T = int(60 * FPS)
+    v = 1.2
+    phase = np.asarray(g.generate_phase(jnp.full(T, v), FPS))
+    z = np.stack([np.cos(phase), np.sin(phase)], axis=1)
+    # independent recursion: z_{t+1} = R(w) z_t with w = 2 pi f / fps
+    w = 2 * np.pi * float(g.stride_frequency(jnp.asarray(v))) / FPS
+    R = np.array([[np.cos(w), -np.sin(w)], [np.sin(w), np.cos(w)]])
+    zr = [z[0]]
+    for _ in range(T - 1):
+        zr.append(R @ zr[-1])
+    np.testing.assert_allclose(z, np.array(zr), atol=1e-6)
+    zig = np.asarray(g.generate_zigzag(jnp.asarray(phase), jnp.full(T, v)))
+    first, last = zig[: int(10 * FPS)].std(0), zig[-int(10 * FPS) :].std(0)
+    np.testing.assert_allclose(last, first, rtol=0.02)
+    assert first[1] == pytest.approx(0.015 / math.sqrt(2), rel=0.05)  # sway amplitude kept
+
+
+def test_phase_estimated_from_a_zigzag_matches_the_true_phase(gait):
+    g, _ = gait
+    rng = np.random.default_rng(5)
+    phi, zig, _ = _synthetic_trial(rng, 1.1, 0.87, seconds=5.0, phi0=2.0)
+    est = np.asarray(g.phase_from_zigzag(jnp.asarray(zig), FPS))
+    err = np.angle(np.exp(1j * (est - phi)))[60:-60]
+    assert np.abs(err).max() < 0.15
+
+
+def test_speed_profile_of_path_specs():
+    p = loco.path_from_spec("line 4 @1.6; line 4; line 4 @0.8", speed=1.2, fps=FPS)
+    v = np.linalg.norm(np.diff(p[:, [0, 2]], axis=0), axis=1) * FPS
+    s = np.concatenate([[0], np.cumsum(v / FPS)])[:-1]
+    np.testing.assert_allclose(v[s < 3.4], 1.6, rtol=1e-6)
+    np.testing.assert_allclose(v[(s > 4.6) & (s < 7.4)], 1.2, rtol=1e-6)
+    np.testing.assert_allclose(v[s > 8.6], 0.8, rtol=1e-6)
+    assert np.all(np.abs(np.diff(v)) * FPS < 1.6)  # ramped, no jump (m/s^2)
+    assert loco.path_length(p) == pytest.approx(12.0, abs=0.02)
+    # the existing syntax still walks at the given speed
+    q = loco.path_from_spec("line 3; arc 1.5 90", speed=1.3, fps=FPS)
+    np.testing.assert_allclose(np.linalg.norm(np.diff(q[:, [0, 2]], axis=0), axis=1) * FPS, 1.3, rtol=1e-3)
+
+
+@pytest.mark.parametrize("spec, words", [("line 3 @0", "must be positive"), ("line 3 @-1", "must be positive"),
+                                         ("line 3 @abc", "not a number"), ("line 3 @1 @2", "one speed")])
+def test_bad_segment_speeds(spec, words):
+    with pytest.raises(loco.PathSpecError, match=words):
+        loco.parse_path_spec(spec)
+
+
+def test_speeds_outside_the_model_are_refused():
+    model = loco.load_pretrained()
+    lo, hi = model.gait.allowed_speeds()
+    for v in (hi * 1.5, lo / 1.5):
+        path = loco.path_from_spec("line 5", speed=v, fps=model.fps, height=float(model.pelvis_height))
+        with pytest.raises(ValueError, match=r"identified on .* m/s and extrapolates to"):
+            loco.synthesize(model, path)
