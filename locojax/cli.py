@@ -20,7 +20,7 @@ import click
 
 from . import locomotion as loco
 from ._atomic import atomic_path, atomic_write
-from ._datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir, subject_07
+from ._datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir, subject_16
 from .locomotion import DEFAULT_PRESET, PRESETS
 
 DEFAULT_PATH_SPEC = "line 3; arc 1.5 90; line 2"
@@ -309,8 +309,10 @@ def cli():
 @click.argument("files", nargs=-1, required=True, metavar="FILE...")
 @click.option("--asf", metavar="SKELETON.asf", help="ASF skeleton for AMC trials (default: the single .asf beside each AMC file).")
 @click.option("--preset", type=click.Choice(PRESETS), default=DEFAULT_PRESET, show_default=True,
-              help="'paper': the paper's literal setup (absolute pelvis rotations in); "
-                   "'heading': pelvis rotations relative to the path heading.")
+              help="'gait': pelvis rotations relative to the path heading, driven by the stride "
+                   "phase, speed and turning (needs trials at several speeds and with turns); "
+                   "'heading': the same with the stride phase alone; "
+                   "'paper': the paper's literal setup (absolute pelvis rotations in).")
 @click.option("--refine/--no-refine", default=None,
               help="Also refine each chain by minimising its simulation error on the trials "
                    "(default: off; about 3x slower, +1.7 points held-out VAF on subject 07).")
@@ -402,7 +404,7 @@ def evaluate(model_path, files, asf, fps, as_json):
 
 @cli.command()
 @click.option("--data", "data_dir", type=click.Path(file_okay=False), default=None, metavar="DIR",
-              help="CMU data directory holding 07/07.asf and 07/*.amc (default: $LOCOJAX_CMU_DATA or ../shared/data/cmu if present).")
+              help="CMU data directory holding 16/16.asf and 16/*.amc (default: $LOCOJAX_CMU_DATA or ../shared/data/cmu if present).")
 @click.option("--out-dir", type=click.Path(file_okay=False), default=".", show_default=True, help="Where to write demo.bvh and demo.gif.")
 @click.option("--path", "spec", default=DEFAULT_PATH_SPEC, show_default=True, metavar="SPEC", help="Path to walk (see 'locojax synthesize --help').")
 def demo(data_dir, out_dir, spec):
@@ -410,8 +412,8 @@ def demo(data_dir, out_dir, spec):
 
     Without data, the pretrained model walks SPEC. With data (--data DIR, or found at
     $LOCOJAX_CMU_DATA or ../shared/data/cmu), a model is first identified from the
-    subject 07 walks except the last one, its held-out metrics on that trial are printed,
-    and that model walks SPEC.
+    subject 16 trials except the last one (16_47), its held-out metrics on that trial
+    are printed, and that model walks SPEC.
     """
     loco.parse_path_spec(spec)
     out = pathlib.Path(out_dir)
@@ -419,12 +421,12 @@ def demo(data_dir, out_dir, spec):
         raise FileNotFoundError(errno.ENOENT, "output directory does not exist", str(out))
     data = cmu_data_dir(data_dir)
     if data is not None:
-        asf, trials = subject_07(data)
+        asf, trials = subject_16(data)
         trials = [t for t in trials if t.is_file()]
         if len(trials) < 2:
             raise ValueError(f"{asf.parent}: need at least 2 AMC trials to identify and hold one out, found {len(trials)}")
         train, test = trials[:-1], trials[-1:]
-        click.echo(f"identifying a '{DEFAULT_PRESET}' model from {len(train)} CMU subject 07 trials in {asf.parent} ...")
+        click.echo(f"identifying a '{DEFAULT_PRESET}' model from {len(train)} CMU subject 16 trials in {asf.parent} ...")
         motions = load_trials([str(t) for t in train], str(asf))
         progress = _Progress("identify")
         start = time.perf_counter()

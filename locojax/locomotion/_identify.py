@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Callable, Sequence
 
 import equinox as eqx
@@ -127,6 +128,8 @@ def identify_locomotion(
     trials = [trial_signals(m, spec) for m in motions]
     fps = trials[0].fps
     o, h, stab, rmax = preset.orders, preset.horizons, preset.stable, preset.max_radius
+    if preset.speed_inputs:
+        _warn_narrow_inputs(trials)
 
     say("gait (cadence law, stride phase, zig-zag)")
     gait = fit_gait([t.phase for t in trials], [t.zigzag for t in trials], [t.speed for t in trials], fps, preset.harmonics)
@@ -174,6 +177,29 @@ def identify_locomotion(
         preset=preset,
         frame_time=motions[0].frame_time,
     )
+
+
+#: Below these spreads over the training trials the speed and turning inputs carry no
+#: information, and the chains would extrapolate from noise on other paths.
+MIN_SPEED_RATIO = 1.2
+MIN_TURN_RATE = 0.3  # rad/s
+
+
+def _warn_narrow_inputs(trials) -> None:
+    speeds = [float(np.mean(t.speed)) for t in trials]
+    turn = max(float(np.max(np.abs(t.turn))) for t in trials)
+    missing = []
+    if max(speeds) < MIN_SPEED_RATIO * min(speeds):
+        missing.append(f"speeds only {min(speeds):.2f}-{max(speeds):.2f} m/s")
+    if turn < MIN_TURN_RATE:
+        missing.append(f"turn rates only up to {turn:.2f} rad/s")
+    if missing:
+        warnings.warn(
+            "identify_locomotion: the trials have " + " and ".join(missing) + ", too little to learn how speed "
+            "and turning change the gait; the speed and turning inputs will extrapolate from noise. Add trials "
+            "at other speeds and with turns, or use preset='heading'",
+            stacklevel=3,
+        )
 
 
 def _writable_skeleton(sk: Skeleton) -> Skeleton:
