@@ -13,7 +13,7 @@ from ..io import Motion
 from ._identify import FRAME_TIME_RTOL, check_layout, trial_signals
 from ._model import LocomotionModel
 from ._preset import CHAIN_NAMES
-from ._synthesis import drive, synthesize
+from ._synthesis import drive, walk
 
 
 def chain_vaf(y: np.ndarray, y_hat: np.ndarray) -> float:
@@ -74,7 +74,7 @@ def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: 
             frame_time=motion.frame_time,
         )
         synth = _chains.chains_to_motion(data, model.spec, motion.skeleton)
-        art = synthesize(model, t.main)
+        art = walk(model, t.main)  # at the trial's own speeds, stops included
         rows.append(
             {
                 "vaf": dict(zip(CHAIN_NAMES, vafs)),

@@ -191,6 +191,11 @@ def synthesize(model: LocomotionModel, path, *, real: bool = False, fps: float |
     p = _check_path(path)
     main, full = (split_path(p, model.fps)[0], p) if real else (p, None)
     check_speed(model, main, real=real)
+    return walk(model, main, full, fps)
+
+
+def walk(model: LocomotionModel, main, full=None, fps: float | None = None) -> Motion:
+    """`synthesize` without the checks: main path (and recorded full path, or None)."""
     full, psi, pelvis_R, outs = _drive_jit(model, jnp.asarray(main), None if full is None else jnp.asarray(full))
     return _to_motion(model, np.asarray(full), np.asarray(pelvis_R), [np.asarray(o) for o in outs], fps)
 
