@@ -31,19 +31,27 @@ def from_heading_frame(local, psi):
     return jnp.stack([f * s + l * c, up, f * c - l * s], axis=1)
 
 
-def path_features(preset: Preset, phase, speed, turn, speed_ref):
+#: Bound (m/s^2) on the lateral-acceleration input: a recorded main path that slows to a
+#: stop swings its heading fast at almost no speed; walking turns stay within ~2 m/s^2.
+MAX_LATERAL_ACCELERATION = 3.0
+
+
+def path_features(preset: Preset, phase, speed, turn):
     """Inputs the path gives the blocks: none (the paper's preset) or, heading-relative,
     the stride harmonics z = [cos k phi, sin k phi] (k = 1..harmonics) and, with
-    ``preset.speed_inputs``, their speed modulation dv z (dv = v / v_ref - 1, so stride
-    length and arm swing can grow with speed), dv, the turn rate (rad/s) and the lateral
-    acceleration v * turn rate (m/s^2, what leaning into a turn balances)."""
+    ``preset.speed_inputs``, their speed modulation v z (so stride length and arm swing
+    can grow with speed), the speed v (m/s) and the lateral acceleration v * turn rate
+    (m/s^2, bounded by `MAX_LATERAL_ACCELERATION`; what leaning into a turn balances).
+    The raw turn rate is left out: at low speed it is noise, and beside the lateral
+    acceleration it only adds a nearly collinear input."""
     if preset.pelvis_frame == "absolute":
         return jnp.zeros((phase.shape[0], 0), phase.dtype)
     z = phase_features(phase, preset.harmonics)
     if not preset.speed_inputs:
         return z
-    dv = (speed / speed_ref - 1.0)[:, None]
-    return jnp.concatenate([z, dv * z, dv, turn[:, None], (speed * turn)[:, None]], axis=1)
+    v = speed[:, None]
+    lateral = jnp.clip(speed * turn, -MAX_LATERAL_ACCELERATION, MAX_LATERAL_ACCELERATION)[:, None]
+    return jnp.concatenate([z, v * z, v, lateral], axis=1)
 
 
 def ps_input(preset: Preset, full, feats):

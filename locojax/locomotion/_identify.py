@@ -135,7 +135,7 @@ def identify_locomotion(
     gait = fit_gait([t.phase for t in trials], [t.zigzag for t in trials], [t.speed for t in trials], fps, preset.harmonics)
 
     say("PS (path -> pelvis rotations)")
-    feats = [np.asarray(path_features(preset, t.phase, t.speed, t.turn, gait.speed_ref)) for t in trials]
+    feats = [np.asarray(path_features(preset, t.phase, t.speed, t.turn)) for t in trials]
     ps_u = [np.asarray(ps_input(preset, t.full, f)) for t, f in zip(trials, feats)]
     ps_y = [np.asarray(ps_target(preset, t.pelvis_R, t.psi)) for t in trials]
     ps, ps_x0 = fit_block(ps_u, ps_y, o[0], h[0], stable=stab, max_radius=rmax)

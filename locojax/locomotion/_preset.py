@@ -64,7 +64,7 @@ class Preset:
         """Number of path-feature columns (``_features.path_features``)."""
         if self.pelvis_frame == "absolute":
             return 0
-        return 2 * self.harmonics * (2 if self.speed_inputs else 1) + (3 if self.speed_inputs else 0)
+        return 2 * self.harmonics * (2 if self.speed_inputs else 1) + (2 if self.speed_inputs else 0)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -120,7 +120,7 @@ def drive(model: LocomotionModel, main, full, fps, n_fit: int = 0, recorded=None
         full = main + from_heading_frame(model.gait.generate_zigzag(phase, speed), psi)
     else:
         phase = model.gait.phase_from_zigzag(to_heading_frame(full - main, psi), fps)
-    feats = path_features(preset, phase, speed, turn, model.gait.speed_ref)
+    feats = path_features(preset, phase, speed, turn)
     ps_in = ps_input(preset, full, feats)
     ps_x0 = None
     if recorded is not None:
