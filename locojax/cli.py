@@ -8,6 +8,7 @@ its traceback. Outputs are written atomically (`locojax._atomic`), so a failed c
 leaves no partial file. Progress bars (tqdm) go to stderr and only on a terminal.
 """
 
+import contextlib
 import errno
 import json
 import math
@@ -243,7 +244,7 @@ def _model_height_speed(model, speed: float | None) -> tuple[float, float]:
     return height, speed
 
 
-def _synthesize_to_files(model, spec: str, speed, fps: float, out: str, gif: str | None) -> dict:
+def _synthesize_to_files(model, spec: str, speed, fps: float, out: str, gif: str | None, html: str | None = None) -> dict:
     from .io import write_bvh
     from .locomotion import parse_path_spec, path_from_segments
 
@@ -252,7 +253,7 @@ def _synthesize_to_files(model, spec: str, speed, fps: float, out: str, gif: str
     # the model steps at its own rate; the output is resampled to --fps afterwards
     path = path_from_segments(segments, speed=speed, fps=model.fps, height=height)
     motion = loco.synthesize(model, path, fps=fps)
-    with atomic_path(out) as tmp_bvh:
+    with atomic_path(out) as tmp_bvh, _viewer_beside(html, [motion], ["synthesised"], paths=[path]):
         write_bvh(tmp_bvh, motion)
         if gif is not None:
             from .plotting import animate_motion
@@ -354,8 +355,9 @@ def identify(files, asf, preset, refine, fps, out):
 @click.option("--speed", type=float, default=None, metavar="M_PER_S", help="Walking speed in m/s (default: the model's training speed).")
 @click.option("--fps", type=float, default=120.0, show_default=True, help="Frame rate of the output.")
 @click.option("--out", required=True, metavar="WALK.bvh", help="Output BVH file.")
-@click.option("--gif", default=None, metavar="WALK.gif", help="Also write an animated GIF (side and top views).")
-def synthesize(model_path, spec, speed, fps, out, gif):
+@click.option("--gif", default=None, metavar="WALK.gif", help="Also write an animated GIF (a 3D view following the walker).")
+@click.option("--html", default=None, metavar="WALK.html", help="Also write the walk viewer: one self-contained HTML page to open in a browser.")
+def synthesize(model_path, spec, speed, fps, out, gif, html):
     """Synthesise a walk along a path and write it as BVH.
 
     Example: locojax synthesize --path "line 3; arc 1.5 90; line 2" --out walk.bvh --gif walk.gif
@@ -370,9 +372,11 @@ def synthesize(model_path, spec, speed, fps, out, gif):
     _check_output(out, "BVH output")
     if gif is not None:
         _check_output(gif, "GIF output")
+    if html is not None:
+        _check_output(html, "HTML output")
     model = _load_model(model_path)
-    info = _synthesize_to_files(model, spec, speed, fps, out, gif)
-    extra = f" and {gif}" if gif else ""
+    info = _synthesize_to_files(model, spec, speed, fps, out, gif, html)
+    extra = "".join(f" and {x}" for x in (gif, html) if x)
     click.echo(f"synthesised {info['seconds']:.2f} s ({info['frames']} frames at {fps:g} fps, {info['speed']:.2f} m/s) along '{spec}'; wrote {out}{extra}")
 
 
@@ -446,6 +450,70 @@ def demo(data_dir, out_dir, spec):
     bvh, gif = out / "demo.bvh", out / "demo.gif"
     info = _synthesize_to_files(model, spec, None, 120.0, str(bvh), str(gif))
     click.echo(f"synthesised {info['seconds']:.2f} s of walking along '{spec}'; wrote {bvh} and {gif}")
+
+
+# --------------------------------------------------------------------------- viewer
+
+
+@contextlib.contextmanager
+def _viewer_beside(html: str | None, motions, labels, **kwargs):
+    """Write the viewer page to a temporary file now and rename it onto ``html`` when
+    the enclosing block succeeds, so it appears together with the other outputs or not
+    at all. ``html=None`` writes nothing."""
+    if html is None:
+        yield
+        return
+    from .viewer import write_html
+
+    with atomic_path(html) as tmp:
+        write_html(motions, tmp, labels, **kwargs)
+        yield
+
+
+def _overlay_problem(motions, names) -> str | None:
+    """Why these walks cannot be overlaid (different skeletons), or None."""
+    first = motions[0].skeleton
+    for m, name in zip(motions[1:], names[1:]):
+        sk = m.skeleton
+        if tuple(sk.names) != tuple(first.names) or tuple(sk.parents) != tuple(first.parents):
+            only = sorted(set(sk.names) - set(first.names))
+            detail = f", e.g. {', '.join(only[:3])} not in {names[0]}" if only else " connected differently"
+            return (f"--overlay needs walks on the same skeleton: {name} has {len(sk.names)} joints, "
+                    f"{names[0]} has {len(first.names)}{detail}; leave out --overlay to show them side by side")
+    return None
+
+
+@cli.command()
+@click.argument("files", nargs=-1, required=True, metavar="WALK.bvh...")
+@click.option("--out", required=True, metavar="WALK.html", help="Output HTML file (self-contained: open it in any browser, no network needed).")
+@click.option("--overlay", is_flag=True, help="Draw the walks on top of each other (they need the same skeleton) instead of side by side.")
+@click.option("--label", "labels", multiple=True, metavar="NAME", help="Legend name of a walk; give it once per file, in order (default: the file names).")
+@click.option("--asf", metavar="SKELETON.asf", help="ASF skeleton for AMC files (default: the single .asf beside each AMC file).")
+@click.option("--stride", type=click.IntRange(min=1), default=1, show_default=True, help="Keep every N-th frame (smaller pages for long walks).")
+def view(files, out, overlay, labels, asf, stride):
+    """Write a 3D viewer page for walks WALK.bvh... (BVH, or AMC with its ASF).
+
+    The page plays the skeletons over a ground grid with their root paths and
+    footprints where the feet are planted; drag to orbit, wheel to zoom, play/pause,
+    time slider and speed control. Walks are shown side by side (any skeletons) or, with
+    --overlay, on top of each other (same skeleton, e.g. recorded vs synthesised).
+
+    Example: locojax view 07_01.bvh synthesised.bvh --overlay --out walks.html
+    """
+    if labels and len(labels) != len(files):
+        raise click.BadParameter(f"give one --label per file: {len(labels)} labels for {len(files)} files", param_hint="--label")
+    _check_output(out, "HTML output")
+    motions = load_trials(files, asf, show_progress=False)
+    names = [pathlib.Path(f).name for f in files]
+    problem = _overlay_problem(motions, names) if overlay else None
+    if problem:
+        raise ValueError(problem)
+    from .viewer import write_html
+
+    write_html(motions, out, list(labels) or [pathlib.Path(f).stem for f in files],
+               layout="overlay" if overlay else "side", stride=stride, title=" + ".join(names))
+    frames = ", ".join(f"{n}: {int(m.n_frames)} frames" for n, m in zip(names, motions))
+    click.echo(f"wrote {out} ({frames}; {'overlaid' if overlay else 'side by side'}); open it in a browser")
 
 
 def main(argv=None) -> None:
