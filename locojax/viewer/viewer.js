@@ -93,10 +93,10 @@
     dx /= l; dz /= l;
     var ex = -dz * 0.87 + dx * 0.5, ez = dx * 0.87 + dz * 0.5;
     cam.yaw = Math.atan2(ex, ez);
-    cam.pitch = 0.22;
+    cam.pitch = 0.2;
     var spread = 0;
     walks.forEach(function (v) { spread = Math.max(spread, Math.hypot(v.offset[0], v.offset[2])); });
-    cam.distance = 4.2 + 1.2 * spread;
+    cam.distance = 3.6 + 1.2 * spread;
     cam.pan = [0, 0, 0];
   }
 
@@ -239,7 +239,7 @@
       var quad = [[bx + nx, y, bz + nz], [ex + nx * 0.8, y, ez + nz * 0.8], [ex - nx * 0.8, y, ez - nz * 0.8], [bx - nx, y, bz - nz]];
       var pts = quad.map(project);
       if (pts.some(function (p) { return p === null; })) return;
-      ctx.globalAlpha = active ? 0.75 : 0.3;
+      ctx.globalAlpha = active ? 0.8 : 0.4;
       ctx.fillStyle = active ? CONTACT : w.colour;
       ctx.beginPath(); ctx.moveTo(pts[0][0], pts[0][1]);
       for (var i = 1; i < 4; i++) ctx.lineTo(pts[i][0], pts[i][1]);
