@@ -389,8 +389,17 @@ def animate_motion(
     stride = int(stride)
     stage = _stage(motion, path, layout, size, dpi)
     frames = [Image.fromarray(stage.draw(t)) for t in range(0, stage.pos.shape[0], stride)]
-    # One shared palette (from the first frame) keeps colours steady and encoding fast.
-    palette = frames[0].quantize(colors=64, method=Image.Quantize.MEDIANCUT)
+    # One shared palette keeps colours steady and encoding fast: 56 colours by median cut
+    # over a few frames spread over the walk, plus the picture's key colours exactly
+    # (a planted foot's red covers too few pixels to win a median-cut box of its own).
+    sample = frames[:: max(1, len(frames) // 4)][:5]
+    montage = Image.new("RGB", (sample[0].width, sample[0].height * len(sample)))
+    for k, f in enumerate(sample):
+        montage.paste(f, (0, k * f.height))
+    keys = [FIGURE_COLOUR, CONTACT_COLOUR, PATH_COLOUR, BACKGROUND, "#000000", "#ffffff", "#595959", "#1f77b4"]
+    rgb = [int(c[i : i + 2], 16) for c in keys for i in (1, 3, 5)]
+    palette = Image.new("P", (1, 1))
+    palette.putpalette(montage.quantize(colors=56, method=Image.Quantize.MEDIANCUT).getpalette()[: 56 * 3] + rgb)
     frames = [f.quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
     duration = max(20, int(round(1000.0 * stride * stage.frame_time)))  # ms, GIF has 10 ms ticks
     with atomic_path(out) as tmp:

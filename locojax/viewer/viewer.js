@@ -278,7 +278,7 @@
       if (w.headEnd >= 0) { var he = endSite(w, f, w.headEnd); hp = [(hp[0] + he[0]) / 2, (hp[1] + he[1]) / 2, (hp[2] + he[2]) / 2]; }
       var c = toCamera(hp);
       if (c[2] > NEAR) {
-        var s = toScreen(c), r = view.focal * 0.1 / c[2];
+        var s = toScreen(c), r = view.focal * 0.085 / c[2];
         ctx.fillStyle = w.colour; ctx.beginPath(); ctx.arc(s[0], s[1], r, 0, 2 * Math.PI); ctx.fill();
         top = [s[0], s[1] - r];
       }
