@@ -59,7 +59,7 @@ def test_follow_view_figure_is_a_third_of_the_frame():
     assert _figure_height_px(render_frame(motion, 120, layout="panels"), "#1f77b4", tol=10)[0] < 480 / 3
 
 
-def test_follow_view_of_a_recording_marks_planted_feet(cmu_dir):
+def test_follow_view_of_a_recording_marks_planted_feet(cmu_dir, tmp_path):
     from locojax.io import read_bvh
     from locojax.locomotion import foot_contacts
 
@@ -73,6 +73,13 @@ def test_follow_view_of_a_recording_marks_planted_feet(cmu_dir):
     red = lambda img: int(np.all(np.abs(img.astype(int) - _rgb(CONTACT_COLOUR)) <= 25, axis=-1).sum())  # noqa: E731
     assert red(render_frame(motion, planted)) > 15
     assert red(render_frame(motion, airborne)) == 0
+    # the GIF's shared palette keeps the marks: frame 1 of a GIF at stride `planted`
+    from PIL import Image
+
+    out = animate_motion(motion, out=tmp_path / "w.gif", stride=planted)
+    with Image.open(out) as im:
+        im.seek(1)
+        assert red(np.asarray(im.convert("RGB"))) > 15
 
 
 def test_layout_is_checked(tmp_path):
