@@ -27,3 +27,9 @@ def test_notebook_runs(path, cmu_dir, tmp_path, monkeypatch):
         plt.close("all")
     if path.stem == "mocap_tour":
         assert {p.name for p in tmp_path.glob("*.png")} == {"mocap_tour_angles.png", "mocap_tour_skeleton.png"}
+    if path.stem == "identification_tour":
+        assert {p.name for p in tmp_path.glob("*.png")} == {
+            f"identification_tour_{name}.png" for name in ("singular_values", "stability", "outputs")}
+    if path.stem == "paper_examples":
+        written = {p.name for p in tmp_path.iterdir()}
+        assert {"paper_example1.html", "paper_example2.html", "paper_example2_angles.png"} <= written
