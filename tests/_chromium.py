@@ -52,6 +52,7 @@ class Browser:
             self.close()
             raise
         self._id = 0
+        self.exceptions: list[str] = []  # uncaught JavaScript errors, in order
         self.call("Page.enable")
         self.call("Runtime.enable")
         self.call("Emulation.setDeviceMetricsOverride",
@@ -89,10 +90,14 @@ class Browser:
                 if "error" in msg:
                     raise RuntimeError(f"{method}: {msg['error']}")
                 return msg.get("result", {})
-            # anything else is an event (Page.*, Runtime.*): not needed here
+            if msg.get("method") == "Runtime.exceptionThrown":  # an uncaught error in the page
+                d = msg["params"]["exceptionDetails"]
+                self.exceptions.append(d.get("exception", {}).get("description") or d.get("text"))
+            # other events (Page.*, Runtime.*) are not needed here
 
     def open(self, url: str) -> None:
         """Navigate and wait until ``document.body.dataset.ready`` is set (or an error)."""
+        self.exceptions.clear()
         self.call("Page.navigate", url=url)
         deadline = time.monotonic() + self.timeout
         while time.monotonic() < deadline:

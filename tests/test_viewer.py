@@ -179,6 +179,7 @@ def test_browser_reads_back_bvh(browser, cmu_dir, cmu_walks, tmp_path):
             np.testing.assert_allclose(got, ref[f], atol=0.0005 + 1e-9, err_msg=f"{name} frame {f}")
     with pytest.raises(RuntimeError, match="frame must be in"):
         browser.evaluate(f"locojaxViewer.jointPositions(0, {cmu_walks['07_01.bvh'].n_frames})")
+    assert browser.exceptions == []
 
 
 def _project(points, cam) -> np.ndarray:
@@ -235,6 +236,7 @@ def test_screenshot_draws_the_skeleton_where_it_is(browser, cmu_dir, cmu_walks, 
     hidden = browser.screenshot()
     hits_hidden = np.mean([_colour_near(hidden, m, rgb) for m in mids])
     assert hits_hidden < 0.1, "the skeleton's pixels are still there with the walk hidden"
+    assert browser.exceptions == []
 
 
 def test_labels_are_text_not_markup(browser, tmp_path):
@@ -270,6 +272,22 @@ def test_controls_drive_the_clock(browser, tmp_path):
     browser.evaluate("new Promise(r => setTimeout(r, 300))")
     assert browser.evaluate("locojaxViewer.playing()") is True
     assert browser.evaluate("locojaxViewer.frame(0)") != 120  # the clock moved on
+    browser.evaluate("window.dispatchEvent(new KeyboardEvent('keydown', {key: ' '})); 0")  # space: pause
+    assert browser.evaluate("locojaxViewer.playing()") is False
+    browser.evaluate("window.dispatchEvent(new KeyboardEvent('keydown', {key: 'ArrowRight'})); 0")
+    frame = browser.evaluate("locojaxViewer.frame(0)")
+    browser.evaluate("window.dispatchEvent(new KeyboardEvent('keydown', {key: 'ArrowRight'})); 0")
+    assert browser.evaluate("locojaxViewer.frame(0)") == frame + 1
+    assert browser.exceptions == []
+
+
+def test_harness_sees_page_errors(browser, tmp_path):
+    # the assertions above that no exception was thrown rely on this
+    out = write_html([_walker(n=10)], tmp_path / "w.html")
+    browser.open(pathlib.Path(out).as_uri())
+    browser.evaluate("setTimeout(() => { throw new Error('boom'); }, 0); 0")
+    browser.evaluate("new Promise(r => setTimeout(r, 50))")
+    assert any("boom" in str(e) for e in browser.exceptions)
 
 
 # --------------------------------------------------------------------------- command line
@@ -284,6 +302,14 @@ def _one_error_line(result) -> str:
     assert len(lines) == 1, result.stderr
     assert lines[0].startswith("locojax: error: ") and "Traceback" not in result.output
     return lines[0]
+
+
+def test_view_help():
+    result = _run(["view", "--help"])
+    assert result.exit_code == 0
+    for opt in ("--out", "--overlay", "--label", "--asf", "--stride"):
+        assert opt in result.stdout
+    assert "--html" in _run(["synthesize", "--help"]).stdout
 
 
 def test_view_command_writes_the_page(cmu_dir, tmp_path):

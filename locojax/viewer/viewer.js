@@ -349,7 +349,8 @@
   });
   var loop = document.getElementById("loop");
   window.addEventListener("keydown", function (e) {
-    if (e.target.tagName === "SELECT" || e.target.tagName === "INPUT" && e.target.type !== "range") return;
+    // Focused controls handle their own keys (space on a button clicks it, arrows move the slider).
+    if (/^(SELECT|INPUT|BUTTON)$/.test(e.target.tagName)) return;
     if (e.key === " ") { setPlaying(!playing); e.preventDefault(); }
     else if (e.key === "ArrowRight") { setPlaying(false); setTime(time + minFrameTime); e.preventDefault(); }
     else if (e.key === "ArrowLeft") { setPlaying(false); setTime(time - minFrameTime); e.preventDefault(); }
