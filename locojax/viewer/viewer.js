@@ -452,6 +452,7 @@
     setVisible: function (w, on) { check(w).visible = !!on; draw(); },
     setCamera: function (c) {
       ["yaw", "pitch", "distance", "follow"].forEach(function (k) { if (k in c) cam[k] = c[k]; });
+      document.getElementById("follow").checked = cam.follow;
       if (c.pan) cam.pan = c.pan.slice();
       draw(); dirty = false;
     },
