@@ -323,6 +323,21 @@ def test_view_command_writes_the_page(cmu_dir, tmp_path):
     assert [w["frameCount"] for w in data["walks"]] == [read_bvh(f).n_frames for f in files]
 
 
+def test_view_reads_amc_with_its_skeleton(cmu_dir, tmp_path):
+    from locojax.io import read_amc
+
+    amc, asf = cmu_dir / "16" / "16_15.amc", cmu_dir / "16" / "16.asf"
+    out = tmp_path / "w.html"
+    result = _run(["view", str(amc), "--asf", str(asf), "--stride", "2", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    walk = json.loads(out.read_text().split('type="application/json">')[1].split("</script>")[0])["walks"][0]
+    ref = read_amc(amc, asf)
+    assert walk["frameCount"] == (ref.n_frames + 1) // 2
+    assert walk["frameTime"] == pytest.approx(2 / 120)
+    pos = np.asarray(walk["positions"]).reshape(walk["frameCount"], -1, 3) / 1000
+    np.testing.assert_allclose(pos, ref.positions()[::2] * ref.skeleton.metres_per_unit, atol=0.0005 + 1e-9)
+
+
 @pytest.mark.parametrize(
     "files, extra, words",
     [
