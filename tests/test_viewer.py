@@ -387,6 +387,23 @@ def test_synthesize_html(tmp_path, fake_model):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["w.bvh", "w.html"]
 
 
+def test_synthesized_page_matches_its_bvh(browser, tmp_path):
+    # the real pretrained model, end to end: the page shows what the BVH file holds
+    out, page = tmp_path / "w.bvh", tmp_path / "w.html"
+    result = _run(["synthesize", "--path", "line 1.5; arc 1 45", "--out", str(out), "--html", str(page)])
+    assert result.exit_code == 0, result.output
+    motion = read_bvh(out)
+    ref = _pybvh_positions(out, motion)
+    browser.open(page.as_uri())
+    n = browser.evaluate("locojaxViewer.frameCount(0)")
+    assert n == motion.n_frames == ref.shape[0]
+    for f in (0, n // 3, n - 1):
+        got = np.asarray(browser.evaluate(f"locojaxViewer.jointPositions(0, {f})"))
+        # the BVH is written with 6 decimals in file units (about 0.06 mm here)
+        np.testing.assert_allclose(got, ref[f], atol=0.0005 + 1e-4)
+    assert browser.exceptions == []
+
+
 def test_synthesize_failure_leaves_no_page(tmp_path, fake_model, monkeypatch):
     import locojax.plotting
 
