@@ -22,7 +22,7 @@ import numpy as np
 
 from .._atomic import atomic_write
 
-#: Colours of successive walks (colour-blind-safe, readable on the light background).
+#: Colours of successive walks, dark enough to read on the light background.
 COLOURS = ("#1f5fbf", "#d9480f", "#2b8a3e", "#862e9c", "#c2255c", "#0b7285")
 LAYOUTS = ("side", "overlay")
 #: Gap (m) between the ground footprints of walks placed side by side.
@@ -108,7 +108,7 @@ def _placements(pos_list: Sequence[np.ndarray], layout: str) -> list[list[float]
     root0 = pos_list[0][:, 0, [0, 2]]
     d = root0[-1] - root0[0]
     d = d / np.linalg.norm(d) if np.linalg.norm(d) > 0.3 else np.array([0.0, 1.0])
-    n = np.array([d[1], -d[0]])  # to the right of the walking direction
+    n = np.array([d[1], -d[0]])  # to the left of the walking direction (y up: along +z, left is +x)
     offsets, edge = [], None
     for pos in pos_list:
         ground = pos[:, :, [0, 2]].reshape(-1, 2)
