@@ -193,8 +193,8 @@ class _FollowStage:
         self.look_y = self.ground + 0.55 * (float(np.mean(allp[..., 1].max(axis=1))) - self.ground)
         travel = root[-1, [0, 2]] - root[0, [0, 2]]
         d = travel / np.linalg.norm(travel) if np.linalg.norm(travel) > 0.3 else np.array([0.0, 1.0])
-        right = np.array([-d[1], d[0]]) * -1.0  # (x, z) to the walker's right (y up, left is +x along +z)
-        side = 0.87 * right + 0.5 * d  # from the right and a little ahead: three-quarter view
+        left = np.array([d[1], -d[0]])  # (x, z) to the walker's left (y up: along +z, left is +x)
+        side = 0.87 * left + 0.5 * d  # from the left and a little ahead: a three-quarter view
         el = math.radians(self.ELEVATION_DEG)
         self.eye_dir = np.array([side[0] * math.cos(el), math.sin(el), side[1] * math.cos(el)])
 
