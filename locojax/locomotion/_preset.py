@@ -101,5 +101,10 @@ PRESETS = {
         pelvis_inputs=(False, False, False, True, True),
     ),
 }
-PRESETS["gait"] = dataclasses.replace(PRESETS["heading"], name="gait", speed_inputs=True)
+# The heading preset plus speed and turning inputs. The stability bound is tighter: with
+# rho <= 0.999 a chain keeps near-integrator modes (time constant ~8 s) that summed the
+# sustained lateral acceleration of an unseen turn into a drift (held-out VAF down to
+# -1300 % on a fast veer of subject 16); rho <= 0.99 (0.8 s) gave 46 and 42 % on the two
+# held-out 90-degree turns where 0.999 gave -154 and 33 %.
+PRESETS["gait"] = dataclasses.replace(PRESETS["heading"], name="gait", speed_inputs=True, max_radius=0.99)
 DEFAULT_PRESET = "gait"
