@@ -14,16 +14,15 @@ correlations cost O(T * 2s * q^2) and are accumulated over chunks of the record,
 memory is O(chunk * 2s * q), never O(T * 2s * q). Grams of chunks and of experiments add
 (eq. 12-15: Hankel blocks of experiments are stacked column-wise).
 
-The fallback factor (:func:`hankel_r_factor`) is the triangular factor of H^T by a
-chunked (TSQR) QR of the Hankel columns, accurate to machine precision where the Gram is
-numerically singular (noise-free data); it costs O(T (2sq)^2).
+Two implementations: numpy on the host for concrete data (:func:`hankel_gram_host`; no
+compilation, so its cost never depends on the number or lengths of the records), and
+JAX kernels for traced data (:func:`hankel_gram_padded`, under the caller's ``jax.jit``).
 
-Compilation per length bucket: the kernels take a record zero-padded to
+Compilation per length bucket (JAX kernels): they take a record zero-padded to
 :func:`bucket_length` (T) samples and the true length T as a traced integer, so records
 of different lengths in one bucket share one compiled kernel (XLA compiles per shape;
 compiling is what dominates short records). Zero samples add nothing to the lagged
-correlations; the tail correction is read at the true end by a dynamic slice, and the
-QR masks Hankel columns j >= N.
+correlations; the tail correction is read at the true end by a dynamic slice.
 """
 
 import equinox as eqx
@@ -36,7 +35,7 @@ _HIGHEST = jax.lax.Precision.HIGHEST
 
 # Incremented at trace time only; tests use it to check that repeated calls with the
 # same shapes (or lengths in one bucket) do not retrace.
-TRACE_COUNT = {"gram": 0, "qr": 0}
+TRACE_COUNT = {"gram": 0}
 
 # Padded lengths are multiples of max(_BUCKET_MIN, 2^(floor(log2 T) - 4)): 16 buckets per
 # octave above 4096 samples, so padding costs at most 1/16 (~6%) of the O(T) work.
@@ -169,43 +168,6 @@ def hankel_gram_padded(
     return jnp.where(blk[None, :] >= blk[:, None], X, X.T)
 
 
-def _chunk_columns(padded: int, s: int, width: int) -> int:
-    """Hankel columns per TSQR chunk: ~4x the factor's width, from the padded length."""
-    ncols = padded - 2 * s + 1
-    return int(max(width, min(4 * width, -(-ncols // 8) * 8)))
-
-
-def hankel_r_update(
-    R: Float[Array, "rows rows"], w: Float[Array, "padded q"], length: Int[Array, ""], s: int, perm: tuple[int, ...]
-) -> Float[Array, "rows rows"]:
-    r"""Fold the Hankel columns of the first ``length`` samples of ``w`` into the factor R.
-
-    Returns the upper-triangular R' with [R; H_perm^T] = Q R' (TSQR, chunk by chunk), so
-    starting from R = 0 and folding every experiment gives R'^T R' = sum_k H_k H_k^T
-    (eq. 12-15). ``perm`` (static, 2sq row indices) reorders the Hankel rows. Columns
-    j >= length - 2s + 1 are masked, and only the chunks holding true columns are run
-    (a traced loop bound). Traceable; one trace serves every length.
-    """
-    TRACE_COUNT["qr"] += 1
-    Tp, q = w.shape
-    perm = np.asarray(perm)
-    width = 2 * s * q
-    L = _chunk_columns(Tp, s, width)
-    ncols = length - 2 * s + 1
-    nchunks = (ncols + L - 1) // L
-    wpad = jnp.concatenate([w, jnp.zeros((L + 2 * s, q), w.dtype)], axis=0)
-    blk, ch = perm // q, perm % q
-    rows = np.arange(L)[:, None] + blk[None, :]
-
-    def body(c, R):
-        seg = jax.lax.dynamic_slice_in_dim(wpad, c * L, L + 2 * s, axis=0)
-        cols = seg[rows, ch[None, :]]  # (L, width): columns c L .. c L + L - 1 of H^T
-        cols = jnp.where((c * L + jnp.arange(L, dtype=c.dtype) < ncols)[:, None], cols, 0.0)
-        return jnp.linalg.qr(jnp.concatenate([R, cols], axis=0), mode="r")
-
-    return jax.lax.fori_loop(0, nchunks, body, R)
-
-
 def _pad_to_bucket(w):
     T = w.shape[0]
     return pad_rows(w, bucket_length(T)), jnp.asarray(T, dtype=jnp.int32)
@@ -214,11 +176,6 @@ def _pad_to_bucket(w):
 @eqx.filter_jit
 def _gram_kernel(w, length, s: int):
     return hankel_gram_padded(w, length, s)
-
-
-@eqx.filter_jit
-def _r_kernel(R, w, length, s: int, perm: tuple[int, ...]):
-    return hankel_r_update(R, w, length, s, perm)
 
 
 def hankel_gram(w: Float[Array, "time q"], s: int) -> Float[Array, "rows rows"]:
@@ -231,13 +188,47 @@ def hankel_gram(w: Float[Array, "time q"], s: int) -> Float[Array, "rows rows"]:
     return _gram_kernel(jnp.asarray(wp, jnp.float64), T, s)
 
 
-def hankel_r_factor(w: Float[Array, "time q"], s: int, perm: tuple[int, ...]) -> Float[Array, "rows rows"]:
-    r"""Upper-triangular R with H_perm^T = Q R, by QR over chunks of Hankel columns (TSQR).
+# --------------------------------------------------------------------------- host (numpy)
+#
+# The same Gram for concrete data, in numpy on the host. An identification builds it once
+# per experiment; compiling a kernel for it (per length bucket, horizon and channel
+# count) costs far more than running it, so concrete data never go through XLA here.
 
-    ``perm`` reorders the Hankel rows (a static tuple of 2sq row indices). Then
-    H_perm H_perm^T = R^T R, so L = R^T is the lower factor of the permuted Gram.
-    Compiled once per length bucket (:func:`bucket_length`).
+
+def hankel_columns_host(w: np.ndarray, s: int) -> np.ndarray:
+    """H^T, (T - 2s + 1, 2sq): row j is [w_j; ...; w_{j+2s-1}], entries (block, channel)."""
+    T, q = w.shape
+    cols = np.lib.stride_tricks.sliding_window_view(w, 2 * s, axis=0)  # (N, q, 2s) view
+    return cols.transpose(0, 2, 1).reshape(T - 2 * s + 1, 2 * s * q)
+
+
+def hankel_gram_host(w: np.ndarray, s: int) -> np.ndarray:
+    r"""G = H H^T of the 2s-block-row Hankel matrix of ``w`` (numpy), rows (block, channel).
+
+    Long records: G_{a, a+k} = R_k - head[a, k] - tail[a, k] from the 2s lagged
+    correlations R_k (module docstring), O(T s q^2). Short records (N = T - 2s + 1 < 4s
+    columns): H H^T from the explicit columns, which is then cheaper.
     """
-    wp, T = _pad_to_bucket(w)
-    width = 2 * s * w.shape[1]
-    return _r_kernel(jnp.zeros((width, width), jnp.float64), jnp.asarray(wp, jnp.float64), T, s, perm)
+    w = np.asarray(w, np.float64)
+    T, q = w.shape
+    r = 2 * s
+    N = T - r + 1
+    if N < 2 * r:
+        Ht = hankel_columns_host(w, s)
+        return Ht.T @ Ht
+    G = np.empty((r * q, r * q))
+    for k in range(r):
+        Rk = w[: T - k].T @ w[k:]
+        # head[a] = sum_{t<a} w_t w_{t+k}^T, a = 0..r-1-k (t + k < r - 1 < T)
+        ph = np.einsum("tq,tr->tqr", w[: r - 1 - k], w[k : r - 1])
+        head = np.concatenate([np.zeros((1, q, q)), np.cumsum(ph, axis=0)], axis=0)
+        # tail[a] = sum_{t = a+N}^{T-1-k} w_t w_{t+k}^T: the last r - 1 - k - a products
+        lo = N
+        pt = np.einsum("tq,tr->tqr", w[lo : T - k], w[lo + k :])  # t = N .. T-1-k
+        tail = np.concatenate([np.cumsum(pt[::-1], axis=0)[::-1], np.zeros((1, q, q))], axis=0)
+        for a in range(r - k):
+            blk = Rk - head[a] - tail[a]
+            G[a * q : (a + 1) * q, (a + k) * q : (a + k + 1) * q] = blk
+            if k:
+                G[(a + k) * q : (a + k + 1) * q, a * q : (a + 1) * q] = blk.T
+    return G

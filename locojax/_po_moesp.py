@@ -8,8 +8,10 @@ Steps, for horizon s (block rows) and w_t = [u_t; y_t] (channels scaled to unit 
    (eq. 12-15: Hankel blocks stacked column-wise, never the raw signals glued), built from
    lagged correlations without forming H (``_hankel.py``).
 2. Rows reordered to [U_f; U_p; Y_p; Y_f] (eq. 7) and G = L L^T by Cholesky. When G is
-   not numerically positive definite (noise-free data, collinear channels) L is instead
-   the transposed R factor of a chunked QR of the Hankel columns, as SLICOT IB01MD does.
+   not numerically positive definite (noise-free data, inputs that are not persistently
+   exciting, collinear channels) a semi-definite Cholesky gives rows that are (to ~10
+   digits) combinations of earlier rows a zero column of L, so that no direction fixed
+   by rounding errors is projected out of the future outputs (``_semidefinite_cholesky``).
 3. SVD of [L42 L43] (future outputs against the instrument [U_p; Y_p], future inputs
    projected out): Gamma_s = U_n S_n^{1/2} (eq. 8-9); C = Gamma(1:p, :), A solves the
    shift equation Gamma(1:(s-1)p, :) A = Gamma(p+1:sp, :) (eq. 10).
@@ -23,6 +25,11 @@ Steps, for horizon s (block rows) and w_t = [u_t; y_t] (channels scaled to unit 
    linear in (B, D) since H_s is block lower-triangular Toeplitz with blocks D, CB, CAB, ...
    (the state, whatever it is in each column and each experiment, drops out exactly).
 5. x0 of each experiment by eq. 16 (``estimate_x0``) on a prefix of its record.
+
+Concrete (numpy or JAX) data run every step in numpy/LAPACK on the host: the steps are
+one-off small dense problems, and compiling them per horizon, channel count and record
+length cost far more than running them. Under ``jax.jit`` (traced data) the same steps
+are JAX kernels that trace into the caller's program.
 """
 
 from collections.abc import Sequence
@@ -33,15 +40,21 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._hankel import TRACE_COUNT, bucket_length, hankel_gram_padded, hankel_r_update, pad_rows
+from ._hankel import (
+    TRACE_COUNT,
+    bucket_length,
+    hankel_gram_host,
+    hankel_gram_padded,
+    pad_rows,
+)
 from ._statespace import StateSpace
-from ._x0 import x0_masked
+from ._x0 import x0_host, x0_masked
 
 _HIGHEST = jax.lax.Precision.HIGHEST
 
 # A Cholesky pivot L_ii^2 below this fraction of G_ii means row i of the Hankel data is a
-# linear combination of earlier rows to ~10 digits; the Cholesky factor then carries
-# errors of order sqrt(eps) in those columns, so the QR fallback is used instead.
+# linear combination of earlier rows to ~10 digits: the plain Cholesky factor would carry
+# rounding noise in that column, so the semi-definite one zeroes it instead.
 _CHOLESKY_RTOL = 1e-10
 
 # The B, D least-squares matrix is formed explicitly up to this many entries; above it,
@@ -91,8 +104,9 @@ def _as_experiments(u, y) -> tuple[list, list]:
         raise ValueError(
             f"po_moesp: u has {len(us)} experiments but y has {len(ys)}; pass one (u, y) pair per experiment"
         )
-    us = [jnp.asarray(a, dtype=jnp.float64) for a in us]
-    ys = [jnp.asarray(a, dtype=jnp.float64) for a in ys]
+    # Concrete data stay numpy (the host path never hands them to XLA); tracers stay jnp.
+    us = [jnp.asarray(a, jnp.float64) if isinstance(a, jax.core.Tracer) else np.asarray(a, np.float64) for a in us]
+    ys = [jnp.asarray(a, jnp.float64) if isinstance(a, jax.core.Tracer) else np.asarray(a, np.float64) for a in ys]
     for k, (uk, yk) in enumerate(zip(us, ys)):
         where = f" (experiment {k})" if multi_u else ""
         if yk.ndim != 2:
@@ -141,12 +155,6 @@ def _experiment_gram(G, u, y, length, su, sy, s: int, check: bool):
     return G + hankel_gram_padded(_scaled_data(u, y, su, sy, check), length, s)
 
 
-@eqx.filter_jit
-def _experiment_r(R, u, y, length, su, sy, s: int, perm: tuple[int, ...]):
-    # The TSQR factor R folded with this experiment's Hankel columns (one bucket compile).
-    return hankel_r_update(R, _scaled_data(u, y, su, sy, False), length, s, perm)
-
-
 def _row_perm(s: int, m: int, p: int) -> tuple[int, ...]:
     """Hankel rows (block i, channel c) -> order [U_f; U_p; Y_p; Y_f] (eq. 7)."""
     q = m + p
@@ -157,37 +165,37 @@ def _row_perm(s: int, m: int, p: int) -> tuple[int, ...]:
     return tuple(uf + up + yp + yf)
 
 
+def _semidefinite_cholesky_traced(G, rtol: float):
+    """:func:`_semidefinite_cholesky` as a traceable loop (one column per step)."""
+    n = G.shape[0]
+    rows = jnp.arange(n)
+
+    def column(k, L):
+        lk = L[k]  # zero from column k on
+        d = G[k, k] - jnp.dot(lk, lk, precision=_HIGHEST)
+        keep = d > rtol * G[k, k]
+        piv = jnp.sqrt(jnp.where(keep, d, 1.0))
+        col = (G[:, k] - jnp.dot(L, lk, precision=_HIGHEST)) / piv
+        col = jnp.where(rows > k, col, jnp.where(rows == k, piv, 0.0))
+        return L.at[:, k].set(jnp.where(keep, col, 0.0))
+
+    return jax.lax.fori_loop(0, n, column, jnp.zeros_like(G))
+
+
 @eqx.filter_jit
-def _cholesky(G, perm: tuple[int, ...]):
-    idx = np.asarray(perm)
+def _factor_svd(G, s: int, m: int, p: int):
+    # Steps 2-3: L L^T = G (rows in the order of eq. 7) by Cholesky, by the semi-definite
+    # Cholesky where G is numerically singular; the SVD of [L42 L43].
+    TRACE_COUNT["factor"] = TRACE_COUNT.get("factor", 0) + 1
+    idx = np.asarray(_row_perm(s, m, p))
     Gp = G[idx][:, idx]
     L = jnp.linalg.cholesky(Gp)
     d = jnp.diagonal(Gp)
     ratio = jnp.diagonal(L) ** 2 / jnp.where(d > 0, d, 1.0)
     ok = jnp.all(jnp.isfinite(L)) & (jnp.min(ratio) > _CHOLESKY_RTOL)
-    return jnp.where(jnp.isfinite(L), L, 0.0), ok
-
-
-def _qr_factor(padded, su, sy, s, perm, m, p):
-    width = len(perm)
-    R = np.zeros((width, width))
-    for uk, yk, Tk in padded:
-        R = _experiment_r(R, uk, yk, Tk, su, sy, s, perm)
-    return _qr_subspace(R, s, m, p)
-
-
-@eqx.filter_jit
-def _qr_subspace(R, s: int, m: int, p: int):
-    L = R.T
-    return (L, *_subspace(L, s, m, p))
-
-
-@eqx.filter_jit
-def _factor_svd(G, s: int, m: int, p: int):
-    TRACE_COUNT["factor"] = TRACE_COUNT.get("factor", 0) + 1
-    L, ok = _cholesky(G, _row_perm(s, m, p))
+    L = jax.lax.cond(ok, lambda: L, lambda: _semidefinite_cholesky_traced(Gp, _CHOLESKY_RTOL))
     Uo, S = _subspace(L, s, m, p)
-    return L, ok, Uo, S
+    return L, Uo, S
 
 
 @eqx.filter_jit
@@ -279,6 +287,140 @@ def _bd(L, Uo, A, C, s: int, m: int, p: int, feedthrough: bool):
 def _unscale(A, B, C, D, su, sy):
     # Scaled model: u_s = u / su, y_s = y / sy.
     return StateSpace(A, B / su[None, :], C * sy[:, None], D * sy[:, None] / su[None, :])
+
+
+def _bd_host(L, Uo, A, C, s: int, m: int, p: int, feedthrough: bool):
+    """:func:`_bd` in numpy (same equations, same least-squares route)."""
+    n = A.shape[0]
+    sm, sp = s * m, s * p
+    if m == 0:
+        return np.zeros((n, 0)), np.zeros((p, 0))
+    uperp = Uo[:, n:]
+    r = uperp.shape[1]
+    L11 = L[:sm, :sm]
+    L41 = L[2 * sm + sp :, :sm]
+    Lb = uperp.T.reshape(r, s, p).transpose(1, 0, 2)
+    N = np.zeros((s, r, n))
+    for j in range(s - 2, -1, -1):  # N_j = Lb_{j+1} C + N_{j+1} A
+        N[j] = Lb[j + 1] @ C + N[j + 1] @ A
+    E = np.concatenate([Lb, N], axis=2) if feedthrough else N
+    k = E.shape[2]
+    L11b = L11.reshape(s, m, sm)
+    Z = uperp.T @ L41
+    if r * sm * k * m <= _BD_DENSE_MAX:
+        M = np.einsum("jra,jmc->rcam", E, L11b, optimize=True).reshape(r * sm, k * m)
+        Rz = np.linalg.qr(np.concatenate([M, Z.reshape(-1, 1)], axis=1), mode="r")
+        km = k * m
+        top = np.zeros((km, km + 1))
+        top[: Rz.shape[0]] = Rz[:km]
+        theta = np.linalg.lstsq(top[:, :km], top[:, km], rcond=np.finfo(np.float64).eps * km)[0]
+    else:
+        EE = np.einsum("jra,krb->jkab", E, E, optimize=True)
+        LL = np.einsum("jmc,knc->jkmn", L11b, L11b, optimize=True)
+        normal = np.einsum("jkab,jkmn->ambn", EE, LL, optimize=True).reshape(k * m, k * m)
+        rhs = np.einsum("jra,rc,jmc->am", E, Z, L11b, optimize=True).reshape(-1)
+        theta = np.linalg.solve(normal, rhs)
+    theta = theta.reshape(k, m)
+    if feedthrough:
+        return theta[p:], theta[:p]
+    return theta, np.zeros((p, m))
+
+
+def _semidefinite_cholesky(G: np.ndarray, rtol: float) -> np.ndarray:
+    r"""Lower L with L L^T = G for a positive semi-definite G, dependent rows zeroed.
+
+    Column k's pivot d_k = G_kk - sum_{j<k} L_kj^2 is the squared distance of Hankel row
+    k from the span of rows 0..k-1 (in the row order of eq. 7). Where d_k <= rtol * G_kk,
+    row k is taken as a combination of the earlier rows: column k of L is set to zero, so
+    it spans no direction of its own. (A plain Cholesky or QR would give that column a
+    direction fixed by rounding errors, and every later row, the future outputs
+    included, would have its component along it projected out: the model would then
+    depend on the rounding.) Left-looking, O(n^3 / 3).
+    """
+    n = G.shape[0]
+    L = np.zeros_like(G)
+    for k in range(n):
+        lk = L[k, :k]
+        d = G[k, k] - lk @ lk
+        if not d > rtol * G[k, k]:
+            continue
+        L[k, k] = np.sqrt(d)
+        L[k + 1 :, k] = (G[k + 1 :, k] - L[k + 1 :, :k] @ lk) / L[k, k]
+    return L
+
+
+def _host_factor(ws, s: int, m: int, p: int):
+    """Steps 1-2 on the host: the lower factor L of the permuted Gram (eq. 7, eq. 12-15)."""
+    perm = np.asarray(_row_perm(s, m, p))
+    G = sum(hankel_gram_host(w, s) for w in ws)
+    Gp = G[perm][:, perm]
+    try:
+        L = np.linalg.cholesky(Gp)
+        d = np.diagonal(Gp)
+        ratio = np.diagonal(L) ** 2 / np.where(d > 0, d, 1.0)
+        if np.all(np.isfinite(L)) and ratio.min() > _CHOLESKY_RTOL:
+            return L
+    except np.linalg.LinAlgError:
+        pass
+    return _semidefinite_cholesky(Gp, _CHOLESKY_RTOL)
+
+
+def _single_threaded_blas():
+    """BLAS/LAPACK on one thread (threadpoolctl, when installed) for the host path.
+
+    Its products and factorisations are small (a few hundred rows); with OpenBLAS's
+    threads on, they cost 5-12x more CPU time on a loaded 2-core machine (measured, the
+    threads spin waiting on each other), and gain nothing on an idle one.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _po_moesp_host(us, ys, su, sy, order, s, stable, max_radius, feedthrough, x0_samples):
+    """Steps 1-5 for concrete data in numpy/LAPACK: no XLA program is compiled, so the
+    cost does not depend on how many experiments there are or how long each is."""
+    with _single_threaded_blas():
+        return _po_moesp_host_steps(us, ys, su, sy, order, s, stable, max_radius, feedthrough, x0_samples)
+
+
+def _po_moesp_host_steps(us, ys, su, sy, order, s, stable, max_radius, feedthrough, x0_samples):
+    m, p = us[0].shape[1], ys[0].shape[1]
+    su, sy = np.asarray(su, np.float64), np.asarray(sy, np.float64)
+    ws = [np.concatenate([u / su[None, :], y / sy[None, :]], axis=1) for u, y in zip(us, ys)]
+    L = _host_factor(ws, s, m, p)
+    sm, sp = s * m, s * p
+    Uo, S, _ = np.linalg.svd(L[2 * sm + sp :, sm : 2 * sm + sp], full_matrices=False)  # eq. 8
+    n = _select_order(S, s) if order is None else order
+    gamma = Uo[:, :n] * np.sqrt(S[:n])[None, :]  # eq. 9
+    C = gamma[:p]
+    A = np.linalg.lstsq(gamma[:-p], gamma[p:], rcond=np.finfo(np.float64).eps * gamma[:-p].shape[0])[0]  # eq. 10
+    rows = [u.shape[0] if x0_samples is None else min(u.shape[0], int(x0_samples)) for u in us]
+    u0 = [u[:T] for u, T in zip(us, rows)]
+    y0 = [y[:T] for y, T in zip(ys, rows)]
+
+    def finish(A):
+        B, D = _bd_host(L, Uo, A, C, s, m, p, feedthrough)
+        # scaled model (u_s = u / su, y_s = y / sy) back to the caller's units
+        A_, B_, C_, D_ = A, B / su[None, :], C * sy[:, None], D * sy[:, None] / su[None, :]
+        return (A_, B_, C_, D_), x0_host(A_, B_, C_, D_, u0, y0)
+
+    mats, x0 = finish(A)
+    if stable and n:
+        radius = np.abs(np.linalg.eigvals(A)).max()
+        if radius > max_radius:
+            from ._stability import stable_lstsq  # lazy: the stability module is optional here
+
+            A = np.asarray(stable_lstsq(gamma[:-p], gamma[p:], max_radius).A, np.float64)
+            mats, x0 = finish(A)
+    # device_put, not jnp.asarray: the latter compiles a small program per new shape.
+    model = StateSpace(*jax.device_put(mats))
+    x0, S = jax.device_put((x0, S))
+    return PoMoespResult(model=model, x0=x0, singular_values=S, order=n, horizon=s)
 
 
 def _select_order(sv: np.ndarray, s: int) -> int:
@@ -412,6 +554,10 @@ def po_moesp(
         sy = xp.where(rms_y > 0, rms_y, 1.0)
     else:
         su, sy = xp.ones(m), xp.ones(p)
+    if x0_samples is not None and (isinstance(x0_samples, bool) or int(x0_samples) < 1):
+        raise ValueError(f"po_moesp: x0_samples must be a positive integer or None, got {x0_samples!r}")
+    if not traced:
+        return _po_moesp_host(us, ys, su, sy, order, s, stable, max_radius, bool(feedthrough), x0_samples)
     su, sy = jnp.asarray(su, jnp.float64), jnp.asarray(sy, jnp.float64)
 
     # Every kernel that sees the samples takes them zero-padded to a length bucket with
@@ -429,12 +575,7 @@ def po_moesp(
     G = np.zeros((width, width))  # a host constant: no eager kernel to compile
     for uk, yk, Tk in data:
         G = _experiment_gram(G, uk, yk, Tk, su, sy, s, traced)
-    perm = _row_perm(s, m, p)
-    L, ok, Uo, S = _factor_svd(G, s, m, p)
-    if traced:
-        L, Uo, S = jax.lax.cond(ok, lambda: (L, Uo, S), lambda: _qr_factor(data, su, sy, s, perm, m, p))
-    elif not bool(ok):
-        L, Uo, S = _qr_factor(data, su, sy, s, perm, m, p)
+    L, Uo, S = _factor_svd(G, s, m, p)
 
     # Step 3: extended observability matrix, order, A and C.
     if order is None:
@@ -442,8 +583,6 @@ def po_moesp(
             raise ValueError("po_moesp: order=None needs concrete data; pass order= when calling under jax.jit")
         order = _select_order(np.asarray(S), s)
     n = order
-    if x0_samples is not None and (isinstance(x0_samples, bool) or int(x0_samples) < 1):
-        raise ValueError(f"po_moesp: x0_samples must be a positive integer or None, got {x0_samples!r}")
     x0_len = [T if x0_samples is None else min(T, int(x0_samples)) for T in lengths]
     x0_data = padded(x0_len)
     # Steps 3-5: A, C by the shift equation, B, D from the factor, in the caller's

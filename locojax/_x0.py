@@ -3,6 +3,7 @@
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float, Int
 
 from ._statespace import StateSpace
@@ -90,3 +91,40 @@ def estimate_x0(
     y = jnp.asarray(y, jnp.float64)
     _check(model, u, y)
     return x0_masked(model, u, y)
+
+
+def x0_host(A, B, C, D, us, ys) -> np.ndarray:
+    """eq. 16 for every experiment of concrete (numpy) data at once, on the host.
+
+    One recursion over time serves all experiments: the zero-state responses are run for
+    the experiments stacked (inputs zero-padded past each record's end, which leaves the
+    samples before it unchanged) together with the rows C A^t of Gamma_T; each x0 is then
+    the minimum-norm least-squares solution on its own T_k rows, with the cut-off of
+    :func:`estimate_x0` (eps * max(T_k p, n)). Returns (experiments, n).
+    """
+    A, B, C, D = (np.asarray(M, np.float64) for M in (A, B, C, D))
+    n, p, K = A.shape[0], C.shape[0], len(us)
+    if n == 0:
+        return np.zeros((K, 0))
+    lengths = [u.shape[0] for u in us]
+    Tmax = max(lengths)
+    U = np.zeros((Tmax, K, B.shape[1]))
+    for k, u in enumerate(us):
+        U[: lengths[k], k] = u
+    BU = U @ B.T  # (T, K, n)
+    DU = U @ D.T  # (T, K, p)
+    X = np.empty((Tmax, K, n))
+    gamma = np.empty((Tmax, p, n))
+    x, CAt = np.zeros((K, n)), C
+    At = A.T
+    for t in range(Tmax):
+        X[t], gamma[t] = x, CAt
+        x = x @ At + BU[t]
+        CAt = CAt @ A
+    forced = X @ C.T + DU  # (T, K, p)
+    x0 = np.empty((K, n))
+    eps = np.finfo(np.float64).eps
+    for k, (y, T) in enumerate(zip(ys, lengths)):
+        free = (np.asarray(y, np.float64) - forced[:T, k]).reshape(-1)
+        x0[k] = np.linalg.lstsq(gamma[:T].reshape(-1, n), free, rcond=eps * max(T * p, n))[0]
+    return x0

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import locojax
-from locojax import _hankel, markov_parameters, po_moesp, simulate
+from locojax import _hankel, _po_moesp, markov_parameters, po_moesp, simulate
 from locojax.metrics import vaf
 
 
@@ -54,19 +54,78 @@ def validation_vaf(model, u, y):
 # --------------------------------------------------------------------------- Gram
 
 
-@pytest.mark.parametrize("T,q,s", [(13, 2, 3), (700, 5, 4)])
+@pytest.mark.parametrize("T,q,s", [(13, 2, 3), (40, 3, 4), (700, 5, 4)])
 def test_gram_equals_explicit_hankel_gram(T, q, s):
     rng = np.random.default_rng(0)
     w = rng.standard_normal((T, q))
     cols = T - 2 * s + 1
     H = np.concatenate([w[i : i + cols].T for i in range(2 * s)], axis=0)
-    G = np.asarray(_hankel.hankel_gram(jnp.asarray(w), s))
-    np.testing.assert_allclose(G, H @ H.T, rtol=1e-12, atol=1e-12 * np.abs(H @ H.T).max())
-    perm = tuple(int(i) for i in rng.permutation(2 * s * q))
-    R = np.asarray(_hankel.hankel_r_factor(jnp.asarray(w), s, perm))
-    Hp = H[list(perm)]
-    np.testing.assert_allclose(R.T @ R, Hp @ Hp.T, atol=1e-11 * np.abs(H @ H.T).max())
-    assert np.allclose(np.tril(R, -1), 0.0)
+    scale = np.abs(H @ H.T).max()
+    G = np.asarray(_hankel.hankel_gram(jnp.asarray(w), s))  # JAX kernel (traced path)
+    np.testing.assert_allclose(G, H @ H.T, rtol=1e-12, atol=1e-12 * scale)
+    Gh = _hankel.hankel_gram_host(w, s)  # numpy (explicit columns when short, else lagged)
+    np.testing.assert_allclose(Gh, H @ H.T, rtol=1e-12, atol=1e-12 * scale)
+
+
+def _dependent_gram(rng):
+    """A Gram whose rows 3, 5 and 6 are exact combinations of earlier rows."""
+    X = rng.standard_normal((9, 400))
+    X[3] = X[0] - 2.0 * X[1]
+    X[5] = 0.5 * X[2] + X[4]
+    X[6] = X[3]
+    return X @ X.T
+
+
+def test_semidefinite_cholesky_zeroes_dependent_rows():
+    G = _dependent_gram(np.random.default_rng(1))
+    for L in (_po_moesp._semidefinite_cholesky(G, 1e-10),
+              np.asarray(jax.jit(_po_moesp._semidefinite_cholesky_traced, static_argnums=1)(jnp.asarray(G), 1e-10))):
+        np.testing.assert_allclose(L @ L.T, G, atol=1e-12 * np.abs(G).max())
+        assert np.allclose(np.triu(L, 1), 0.0)
+        np.testing.assert_array_equal(L[:, [3, 5, 6]], 0.0)  # no direction of their own
+        assert np.all(np.diagonal(L)[[0, 1, 2, 4, 7, 8]] > 1.0)
+        # the independent rows' factor is the plain Cholesky of their own Gram
+        keep = [0, 1, 2, 4, 7, 8]
+        np.testing.assert_allclose(L[np.ix_(keep, keep)], np.linalg.cholesky(G[np.ix_(keep, keep)]), rtol=1e-10)
+
+
+def _orth_rows(M, rtol=1e-10):
+    """Orthonormal basis (columns) of the row space of M, by SVD, rank cut at rtol."""
+    _, sv, vt = np.linalg.svd(M, full_matrices=False)
+    return vt[sv > rtol * sv[0]].T
+
+
+def test_inputs_not_persistently_exciting_give_a_well_posed_result():
+    """A sinusoidal input spans 2 of the 2s input rows of the Hankel matrix. The singular
+    values (eq. 8) then still equal those of the projections computed with explicit rank
+    truncation (an independent reference on the explicit Hankel matrix), and the model
+    does not depend on rounding: a 1e-15 relative change of the data leaves it unchanged
+    to ~1e-9 (a factor that gives the dependent rows directions of their own changed it
+    by up to 90 % on walking data)."""
+    rng = np.random.default_rng(21)
+    true = random_system(rng, 3, 2, 2, radius=(0.6, 0.9))
+    T, s, omega = 3000, 6, 0.13
+    t = np.arange(T)
+    u = np.stack([np.cos(omega * t), np.sin(omega * t + 0.4)], axis=1)
+    y = simulate_np(true, u, rng.standard_normal(3)) + 0.3 * rng.standard_normal((T, 2))
+    res = po_moesp(u, y, order=2, horizon=s)
+
+    w = np.concatenate([u / np.sqrt((u**2).mean(0)), y / np.sqrt((y**2).mean(0))], axis=1)
+    cols = T - 2 * s + 1
+    blocks = [w[i : i + cols].T for i in range(2 * s)]
+    Uf = np.concatenate([b[:2] for b in blocks[s:]])
+    Zi = np.concatenate([b[:2] for b in blocks[:s]] + [b[2:] for b in blocks[:s]])
+    Yf = np.concatenate([b[2:] for b in blocks[s:]])
+    Qf = _orth_rows(Uf)
+    assert Qf.shape[1] == 2  # the input rows span two directions
+    Zr, Yr = Zi - (Zi @ Qf) @ Qf.T, Yf - (Yf @ Qf) @ Qf.T  # future inputs projected out
+    ref = np.linalg.svd(Yr @ _orth_rows(Zr), compute_uv=False)
+    np.testing.assert_allclose(np.asarray(res.singular_values), ref, rtol=1e-8, atol=1e-10 * ref[0])
+
+    jitter = lambda a: a * (1 + 1e-15 * rng.standard_normal(a.shape))  # noqa: E731
+    again = po_moesp(jitter(u), jitter(y), order=2, horizon=s)
+    mk, mk2 = (np.asarray(markov_parameters(r.model, 20)) for r in (res, again))
+    assert np.abs(mk2 - mk).max() / np.abs(mk).max() < 1e-9
 
 
 # --------------------------------------------------------------------------- exact recovery
@@ -233,15 +292,60 @@ def test_multi_experiment_as_good_as_one_long_and_better_than_glued():
 # --------------------------------------------------------------------------- JAX transforms
 
 
-def test_no_retrace_on_repeated_calls():
+class _CompileCounter:
+    """Counts XLA compilations (jax.monitoring's backend-compile events) while active."""
+
+    def __init__(self):
+        self.names = []
+        self.active = False
+        jax.monitoring.register_event_duration_secs_listener(self._on_event)
+
+    def _on_event(self, event, duration, **kw):
+        if self.active and event == "/jax/core/compile/backend_compile_duration":
+            self.names.append(kw.get("fun_name", "?"))
+
+    def __enter__(self):
+        self.names, self.active = [], True
+        return self
+
+    def __exit__(self, *exc):
+        self.active = False
+
+
+_COMPILES = _CompileCounter()
+
+
+def test_no_compilation_when_trials_are_added_or_change_length():
+    """Concrete data: po_moesp compiles nothing, whatever the number and lengths of the
+    experiments (the Gram, factor, SVD, B, D and x0 run on the host); only the stability
+    projection compiles, once per model order. The results stay exact."""
+    rng = np.random.default_rng(8)
+    true = random_system(rng, 3, 1, 2, radius=(0.85, 0.9))  # max_radius 0.5: stable=True projects
+
+    def data(lengths, noise=0.0):
+        us = [rng.standard_normal((T, 1)) for T in lengths]
+        return us, [simulate_np(true, u, rng.standard_normal(3)) + noise * rng.standard_normal((len(u), 2)) for u in us]
+
+    po_moesp(*data([300, 350], 0.1), order=3, horizon=5, stable=True, max_radius=0.5)  # compiles the projection
+    bounded = []
+    with _COMPILES as c:
+        for lengths in ([333, 401, 1800], [40] * 30 + [5000], [257]):
+            for noise in (0.0, 0.1):  # noise-free: the semi-definite factor runs
+                bounded.append(po_moesp(*data(lengths, noise), order=3, horizon=5, stable=True, max_radius=0.5))
+        us, ys = data([333, 401, 2900])
+        res = po_moesp(us, ys, order=3, horizon=5, x0_samples=None)
+        po_moesp(*data([600, 35], 0.1), horizon=5)  # order chosen from the singular values
+    assert c.names == []
+    assert all(float(b.model.spectral_radius()) <= 0.5 + 1e-9 for b in bounded)
+    assert eig_distance(res.model.A, true.A) < 1e-8
+    for u, y, x0 in zip(us, ys, res.x0):
+        assert np.abs(simulate_np(res.model, u, np.asarray(x0)) - y).max() / np.abs(y).max() < 1e-8
+
+
+def test_jit_traces_once_and_matches_the_host_path():
     rng = np.random.default_rng(3)
     true = random_system(rng, 3, 1, 2)
     data = [_noisy_data(rng, true, 400, 0.1) for _ in range(3)]
-    po_moesp(*data[0], order=3, horizon=5)
-    before = dict(_hankel.TRACE_COUNT)
-    po_moesp(*data[1], order=3, horizon=5)
-    assert _hankel.TRACE_COUNT == before  # gram, factor+SVD, finish (A, C, B, D, x0) kernels
-    assert before.get("finish", 0) >= 1 and before["gram"] >= 1
 
     @eqx.debug.assert_max_traces(max_traces=1)
     def identify(u, y):
@@ -254,13 +358,29 @@ def test_no_retrace_on_repeated_calls():
     np.testing.assert_allclose(
         np.asarray(markov_parameters(out[2][0], 8)), np.asarray(markov_parameters(host.model, 8)), rtol=1e-9, atol=1e-12
     )
+    np.testing.assert_allclose(np.asarray(out[2][1]), np.asarray(host.x0), rtol=1e-8, atol=1e-10)
+
+
+def test_jit_with_dependent_rows_matches_the_host_path():
+    """Noise-free data (numerically singular Gram): the traced semi-definite factor and the
+    host one give the same, exact model."""
+    rng = np.random.default_rng(9)
+    true = random_system(rng, 3, 1, 2)
+    u = rng.standard_normal((500, 1))
+    y = simulate_np(true, u, rng.standard_normal(3))
+    jitted = eqx.filter_jit(lambda u, y: po_moesp(u, y, order=3, horizon=6).model)(jnp.asarray(u), jnp.asarray(y))
+    host = po_moesp(u, y, order=3, horizon=6).model
+    assert eig_distance(jitted.A, true.A) < 1e-8 and eig_distance(host.A, true.A) < 1e-8
+    mk = [np.asarray(markov_parameters(m, 10)) for m in (jitted, host, true)]
+    assert np.abs(mk[0] - mk[2]).max() / np.abs(mk[2]).max() < 1e-8
+    assert np.abs(mk[1] - mk[2]).max() / np.abs(mk[2]).max() < 1e-8
 
 
 def test_lengths_in_one_bucket_share_one_trace():
-    """Records of different lengths in one bucket reuse every kernel (no retrace) and stay exact."""
+    """The JAX Gram kernel (traced path): records of different lengths in one bucket reuse
+    one trace and stay exact."""
     assert _hankel.bucket_length(300) == _hankel.bucket_length(410) >= 410
     rng = np.random.default_rng(8)
-    true = random_system(rng, 3, 1, 2)
     w = rng.standard_normal((410, 3))
     _hankel.hankel_gram(jnp.asarray(w[:300]), 4)
     before = dict(_hankel.TRACE_COUNT)
@@ -270,22 +390,6 @@ def test_lengths_in_one_bucket_share_one_trace():
         G = np.asarray(_hankel.hankel_gram(jnp.asarray(w[:T]), 4))
         np.testing.assert_allclose(G, H @ H.T, rtol=1e-12, atol=1e-12 * np.abs(H @ H.T).max())
     assert _hankel.TRACE_COUNT == before
-
-    # Noise-free multi-experiment data (the QR fallback runs), then other lengths in the
-    # same bucket: nothing retraces, and the system is still recovered exactly.
-    def data(lengths):
-        us = [rng.standard_normal((T, 1)) for T in lengths]
-        return us, [simulate_np(true, u, rng.standard_normal(3)) for u in us]
-
-    po_moesp(*data([300, 350]), order=3, horizon=5, x0_samples=None)
-    before = dict(_hankel.TRACE_COUNT)
-    assert before["qr"] >= 1
-    us, ys = data([333, 401])
-    res = po_moesp(us, ys, order=3, horizon=5, x0_samples=None)
-    assert _hankel.TRACE_COUNT == before
-    assert eig_distance(res.model.A, true.A) < 1e-8
-    for u, y, x0 in zip(us, ys, res.x0):
-        assert np.abs(simulate_np(res.model, u, np.asarray(x0)) - y).max() / np.abs(y).max() < 1e-8
 
 
 def test_nan_under_jit_raises_runtime_error():
