@@ -1,5 +1,6 @@
 """One identified linear block of the locomotion model, with its normalisation."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -27,11 +28,28 @@ class Block(eqx.Module):
         return (u - self.u_mean[None, :]) / self.u_scale[None, :]
 
     def run(self, u: Float[Array, "time inputs"], x0=None) -> Float[Array, "time outputs"]:
-        return self.y_mean[None, :] + simulate(self.model, self.normalise(u), self.x0 if x0 is None else x0)
+        x0 = self.x0 if x0 is None else x0
+        if not any(isinstance(a, jax.core.Tracer) for a in jax.tree_util.tree_leaves((self, u, x0))):
+            return _run_host(self, u, x0)
+        return self.y_mean[None, :] + simulate(self.model, self.normalise(u), x0)
 
     def initial_state(self, u, y) -> Float[Array, " states"]:
         """x0 fitted to recorded ``u``, ``y`` (eq. 16)."""
         return estimate_x0(self.model, self.normalise(u), y - self.y_mean[None, :])
+
+
+def _run_host(block: Block, u, x0) -> np.ndarray:
+    """:meth:`Block.run` for concrete arrays, in numpy: identification runs every block on
+    every trial once, and a compiled ``simulate`` per trial length costs more than this."""
+    A, B, C, D = (np.asarray(M, np.float64) for M in (block.model.A, block.model.B, block.model.C, block.model.D))
+    u = (np.asarray(u, np.float64) - np.asarray(block.u_mean)[None, :]) / np.asarray(block.u_scale)[None, :]
+    BU, DU = u @ B.T, u @ D.T
+    X = np.empty((u.shape[0], A.shape[0]))
+    x, At = np.asarray(x0, np.float64), A.T
+    for t in range(u.shape[0]):  # x_{t+1} = A x_t + B u_t (eq. 5)
+        X[t] = x
+        x = x @ At + BU[t]
+    return np.asarray(block.y_mean)[None, :] + X @ C.T + DU
 
 
 def fit_block(us, ys, order, horizon, *, stable, max_radius) -> tuple[Block, list]:
