@@ -116,15 +116,33 @@ class _Group(click.Group):
 
 
 class _Progress:
-    """``progress(message, fraction)`` callback drawing one tqdm bar on stderr."""
+    """``progress(message, fraction)`` callback drawing one tqdm bar on stderr.
 
-    def __init__(self, description: str):
+    A background thread redraws the bar (its elapsed time) twice a second, so a stage
+    that compiles or computes for a while still shows that the command is working.
+    Usable as a context manager (closes on exit).
+    """
+
+    def __init__(self, description: str, message: str = ""):
+        import threading
+
         from tqdm.auto import tqdm
 
         # disable=None: draw only when stderr is a terminal (not in pipes, logs, tests).
         self.bar = tqdm(total=1000, desc=description, file=sys.stderr, disable=None, leave=False,
                         bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}")
         self.description = description
+        self._stop = threading.Event()
+        self._ticker = None
+        if not self.bar.disable:
+            self._ticker = threading.Thread(target=self._tick, daemon=True)
+            self._ticker.start()
+        if message:
+            self(message)
+
+    def _tick(self) -> None:
+        while not self._stop.wait(0.5):
+            self.bar.refresh()
 
     def __call__(self, message: str = "", fraction: float | None = None) -> None:
         if message:
@@ -134,7 +152,16 @@ class _Progress:
         self.bar.refresh()
 
     def close(self) -> None:
+        self._stop.set()
+        if self._ticker is not None:
+            self._ticker.join()
         self.bar.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
 
 def _existing_file(path: str, what: str) -> pathlib.Path:
@@ -251,14 +278,17 @@ def _synthesize_to_files(model, spec: str, speed, fps: float, out: str, gif: str
     height, speed = _model_height_speed(model, speed)
     # the model steps at its own rate; the output is resampled to --fps afterwards
     path = path_from_segments(segments, speed=speed, fps=model.fps, height=height)
-    motion = loco.synthesize(model, path, fps=fps)
-    with atomic_path(out) as tmp_bvh:
-        write_bvh(tmp_bvh, motion)
-        if gif is not None:
-            from .plotting import animate_motion
+    with _Progress("synthesize", "walking the path") as progress:
+        motion = loco.synthesize(model, path, fps=fps)
+        progress("writing BVH", 0.5 if gif else 0.9)
+        with atomic_path(out) as tmp_bvh:
+            write_bvh(tmp_bvh, motion)
+            if gif is not None:
+                progress("drawing the GIF", 0.6)
+                from .plotting import animate_motion
 
-            with atomic_path(gif) as tmp_gif:
-                animate_motion(motion, path=path, out=tmp_gif)
+                with atomic_path(gif) as tmp_gif:
+                    animate_motion(motion, path=path, out=tmp_gif)
     return {"frames": int(motion.n_frames), "seconds": motion.n_frames / fps, "speed": speed}
 
 
@@ -394,7 +424,8 @@ def evaluate(model_path, files, asf, fps, as_json):
     evaluate_model = loco.evaluate
     motions = load_trials(files, asf, fps=fps)
     model = _load_model(model_path)
-    result = evaluate_model(model, motions)
+    with _Progress("evaluate", f"{len(motions)} trials"):
+        result = evaluate_model(model, motions)
     if as_json:
         click.echo(json.dumps(_jsonable(result)))
     else:
@@ -435,7 +466,9 @@ def demo(data_dir, out_dir, spec):
         finally:
             progress.close()
         click.echo(f"identified in {time.perf_counter() - start:.1f} s")
-        result = loco.evaluate(model, load_trials([str(t) for t in test], str(asf)))
+        held_out = load_trials([str(t) for t in test], str(asf))
+        with _Progress("evaluate", test[0].name):
+            result = loco.evaluate(model, held_out)
         result.pop("trials", None)
         click.echo(f"held-out metrics on {test[0].name} (initial states from its first 0.5 s):")
         _print_metrics(_jsonable(result))

@@ -59,3 +59,12 @@ def test_core_does_not_import_matplotlib():
     code = "import sys, locojax, locojax.locomotion, locojax.cli; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_cli_import_leaves_heavy_modules_for_later():
+    """Starting the command line imports neither matplotlib nor scipy.signal (the path
+    filter imports it when a recorded path is split)."""
+    code = ("import sys, locojax.cli; "
+            "print([m for m in ('matplotlib', 'scipy.signal') if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

@@ -26,7 +26,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.signal
 from jaxtyping import Array, Float
 
 # Dense tracing step of the ground-plane curve before arc-length resampling. The linear
@@ -594,6 +593,8 @@ def split_path(
         raise ValueError("path contains non-finite values")
     if not (fps > 0 and 0 < cutoff_hz < fps / 2):
         raise ValueError(f"cutoff_hz must be in (0, fps/2) = (0, {fps / 2}), got {cutoff_hz}")
+    import scipy.signal  # lazy: importing it costs about as much as importing jax
+
     sos = scipy.signal.butter(order, cutoff_hz, btype="low", fs=fps, output="sos")
     # Remove the chord from the first to the last sample first: a zero-phase low-pass
     # passes a straight line unchanged, and the residual starts and ends at 0, so the
