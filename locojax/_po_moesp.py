@@ -52,10 +52,15 @@ from ._x0 import x0_host, x0_masked
 
 _HIGHEST = jax.lax.Precision.HIGHEST
 
-# A Cholesky pivot L_ii^2 below this fraction of G_ii means row i of the Hankel data is a
-# linear combination of earlier rows to ~10 digits: the plain Cholesky factor would carry
-# rounding noise in that column, so the semi-definite one zeroes it instead.
-_CHOLESKY_RTOL = 1e-10
+# A Cholesky pivot L_ii^2 below this fraction of G_ii means Hankel row i lies within an
+# angle of sqrt(1e-7) ~ 3e-4 rad of the span of the earlier rows: it is taken as their
+# combination, and the semi-definite factor gives it a zero column (a plain Cholesky
+# would carry rounding noise there). Walking inputs (stride-phase harmonics, speed,
+# turning) are nearly collinear over 2s lags, so the cut matters: on CMU subject 07
+# (heading preset, trained on 07_01-03, 07_06 held out) 1e-13 gave 8.9 % held-out mean
+# VAF, 1e-10 -480 % (one arm diverged), 1e-7 84.7 %. Persistently exciting inputs and
+# noisy outputs have pivots near 1 and never reach it.
+_CHOLESKY_RTOL = 1e-7
 
 # The B, D least-squares matrix is formed explicitly up to this many entries; above it,
 # its normal equations are accumulated in Kronecker form instead.
