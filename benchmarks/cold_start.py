@@ -121,7 +121,7 @@ def main() -> None:
                 cache = tempfile.mkdtemp(dir=tmp)
                 cold.append(_run(cmds[name], _env(cache), tmp))
                 warm.append(_run(cmds[name], _env(cache), tmp))
-            med = lambda xs, i: statistics.median(x[i] for x in xs)  # noqa: E731
+            med = lambda xs, i: statistics.median(x[i] for x in xs)
             print(f"| {name} | {med(cold, 0):.1f} | {med(cold, 1):.1f} | {med(warm, 0):.1f} | {med(warm, 1):.1f} |",
                   flush=True)
 

@@ -80,7 +80,7 @@ def _block_products(Z: Float[Array, "rows width"], lags: int = 3) -> Float[Array
     width = Z.shape[1]
     if jax.default_backend() == "cpu" and lags * Z.shape[0] * width * width > _CALLBACK_FLOPS:
         shape = jax.ShapeDtypeStruct((lags, width, width), Z.dtype)
-        fn = lambda z: _numpy_block_products(z, lags)  # noqa: E731
+        fn = lambda z: _numpy_block_products(z, lags)
         return jax.pure_callback(fn, shape, Z, vmap_method="sequential")
     T = Z.shape[0]
     return jnp.stack([jnp.dot(Z[: T - k].T, Z[k:], precision=_HIGHEST) for k in range(lags)])

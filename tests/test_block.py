@@ -44,7 +44,7 @@ def test_run_host_compiles_nothing_for_new_lengths():
     b = _block(rng)
     b.run(rng.standard_normal((10, 3)))
     names = []
-    listener = lambda e, d, **kw: names.append(kw.get("fun_name")) if e.endswith("backend_compile_duration") else None  # noqa: E731
+    listener = lambda e, d, **kw: names.append(kw.get("fun_name")) if e.endswith("backend_compile_duration") else None
     jax.monitoring.register_event_duration_secs_listener(listener)
     try:
         for T in (17, 333, 1201):

@@ -122,7 +122,7 @@ def test_inputs_not_persistently_exciting_give_a_well_posed_result():
     ref = np.linalg.svd(Yr @ _orth_rows(Zr), compute_uv=False)
     np.testing.assert_allclose(np.asarray(res.singular_values), ref, rtol=1e-8, atol=1e-10 * ref[0])
 
-    jitter = lambda a: a * (1 + 1e-15 * rng.standard_normal(a.shape))  # noqa: E731
+    jitter = lambda a: a * (1 + 1e-15 * rng.standard_normal(a.shape))
     again = po_moesp(jitter(u), jitter(y), order=2, horizon=s)
     mk, mk2 = (np.asarray(markov_parameters(r.model, 20)) for r in (res, again))
     assert np.abs(mk2 - mk).max() / np.abs(mk).max() < 1e-9

@@ -1,11 +1,10 @@
 """One identified linear block of the locomotion model, with its normalisation."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
-
-import equinox as eqx
 
 from .._po_moesp import po_moesp
 from .._statespace import StateSpace, simulate
