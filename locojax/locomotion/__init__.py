@@ -46,3 +46,12 @@ from ._pretrained import load_pretrained as load_pretrained
 from ._synthesis import chain_cascade as chain_cascade
 from ._synthesis import synthesize as synthesize
 from ._synthesis import synthesize_batch as synthesize_batch
+from ._footplant import FootplantOptions as FootplantOptions
+from ._footplant import Footplants as Footplants
+from ._footplant import clean_chain_rotations as clean_chain_rotations
+from ._footplant import clean_footplants as clean_footplants
+from ._footplant import detect_contacts as detect_contacts
+from ._footplant import footplant_cleanup as footplant_cleanup
+from ._footplant import footplant_cleanup_batch as footplant_cleanup_batch
+from ._footplant import leg_joints as leg_joints
+from ._footplant import two_bone_ik as two_bone_ik

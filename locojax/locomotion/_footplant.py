@@ -1,0 +1,803 @@
+"""Foot-plant clean-up: planted feet that stay put, on the character's own bones.
+
+Synthesised walks skate: a foot that should be planted slides over the ground. This
+module detects the contacts of each foot, gives every contact one plant position and
+moves the legs (analytic two-bone IK, with a small root adjustment where a plant is out of
+reach) so that the foot stays on it, blending the change into the neighbouring frames. It
+follows Kovar, Schreiner & Gleicher, "Footskate cleanup for motion capture editing"
+(SCA 2002): constraints per joint (heel = ankle, toe), plants chosen per contact, root
+moved just enough and smoothly, IK with the knee kept in its original swivel plane, and
+the foot's world orientation kept.
+
+Only rotations of the hip, knee and ankle joints and the root position change: every other
+translation stays as given (the rest offsets), so bone lengths are kept exactly.
+
+Conventions are those of `locojax.io.Motion`: local rotations ``v_parent = R v_child``,
+``translations[:, 0]`` is the root position, world y up, ground plane (x, z), file units
+(``metres_per_unit`` converts; every threshold below is in metres, m/s or seconds and is
+scaled by it and by the frame rate).
+
+The algorithm (`footplant_cleanup`), per leg ``(hip, knee, ankle, toe)``:
+
+1. **Contacts**, per joint: the toe while it is low and slow, the ankle while the whole
+   foot is flat (ankle and toe low) and the ankle slow (so toe-off, when the heel rises
+   about the planted toe, is a toe contact only): height above the joint's ground level (the lowest of its 5-frame
+   median heights within ``ground_window`` seconds: the CMU floor differs by up to ~5 cm
+   from step to step within one trial; or the ``ground_percentile`` percentile over the
+   walk) and horizontal speed (central differences). Hysteresis: a
+   joint enters contact below ``height_on`` *and* slower than ``speed_on``, and leaves
+   above ``height_off`` *or* faster than ``speed_off``; gaps shorter than ``min_gap`` are
+   closed and contacts shorter than ``min_contact`` dropped.
+2. **One plant per contact**: the joint's mean position over the contact, each frame
+   weighted by ``1 / (1 + (v / plant_speed)^2)`` so the stillest frames count most
+   (segment ids from a cumulative sum of contact starts, ``jax.ops.segment_sum``). A toe contact that
+   overlaps an ankle contact is put on the sphere of the foot's length around that ankle
+   plant, so the two plants fit the rigid foot.
+3. **Targets**: the plant during contact; before and after it the displacement
+   ``plant - original`` fades out with a smoothstep over ``blend`` seconds (between two
+   contacts closer than ``2 blend`` the two displacements are interpolated, the weights
+   summing to one). Where the toe is constrained and the ankle is not, the ankle target
+   is moved onto the sphere of the foot's length around the toe target (toe-off: the foot
+   pivots about the planted toe); where both are, the plants already fit the foot.
+   Contact frames whose ankle target the leg cannot reach even with the largest root
+   adjustment end the ankle contact there, and where the toe is then the only constraint
+   the toe contact (``trim_passes`` rounds of trimming and re-planting).
+4. **Root adjustment**: a leg may stretch to ``max_extension`` of thigh + shin (or as far
+   as the original motion stretched it in that frame, if further). Beyond that the root
+   is lowered (at most ``max_root_drop``), then shifted horizontally toward the target
+   (at most ``max_root_shift``). The per-frame requirement is smoothed conservatively (a
+   running maximum over ``2 root_smooth`` seconds, then two box filters of ``root_smooth``
+   seconds), so the smoothed adjustment is never less than needed and changes at most by
+   ``max / (root_smooth fps)`` per frame.
+5. **Analytic two-bone IK**: the knee rotates about the leg-plane normal (its hinge; a
+   hinge axis estimated from the whole walk when the leg is straight) to give the
+   hip-ankle distance, the hip rotates minimally to aim the ankle at the target and then
+   about the hip-target axis to put the knee back in the plane of the original knee (the
+   pole), faded out for nearly straight legs where that plane is undefined. The ankle's
+   local rotation then keeps the foot's original world orientation, turned (with the toe
+   constraint's weight) to aim the toe at its target.
+6. **NaN-safe**: straight legs, parallel vectors and zero-length vectors go through
+   double-``where`` guards (as in jaxlie), so values and gradients stay finite.
+
+Everything is pure JAX with static joint indices: `footplant_cleanup` can be jitted and
+vmapped (`footplant_cleanup_batch` is the jitted vmap over a batch of motions);
+`clean_footplants` is the numpy convenience on a `locojax.io.Motion`, and
+`clean_chain_rotations` works on the arrays of the synthesis pipeline (pelvis path,
+pelvis rotation, per-chain joint rotations).
+"""
+
+import functools
+import itertools
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from ..io import Motion, Skeleton
+
+
+class FootplantOptions(NamedTuple):
+    """Thresholds and limits of the clean-up (metres, m/s, seconds; hashable, static under jit)."""
+
+    #: a joint enters contact below this height (m) above its ground level ...
+    height_on: float = 0.03
+    #: ... and slower than this horizontal speed (m/s)
+    speed_on: float = 1.0
+    #: it leaves contact above this height (m) ...
+    height_off: float = 0.04
+    #: ... or faster than this speed (m/s)
+    speed_off: float = 1.5
+    #: ... or rises more than this (m) above its lowest point since the contact began (heel rise)
+    lift_off: float = 0.03
+    #: contacts shorter than this (s) are dropped
+    min_contact: float = 0.05
+    #: gaps between contacts shorter than this (s) are closed
+    min_gap: float = 0.03
+    #: ground level of each joint: the lowest of its (5-frame median) heights within this
+    #: many seconds either side (the floor of a recording may differ by centimetres from step
+    #: to step); 0 uses one level for the whole walk, the ``ground_percentile`` percentile
+    ground_window: float = 0.5
+    ground_percentile: float = 5.0
+    #: a contact's plant is its mean position, each frame weighted by 1 / (1 + (v / this)^2)
+    #: with v its speed (m/s): the stillest frames count most
+    plant_speed: float = 0.1
+    #: the plant displacement fades in and out over this long (s)
+    blend: float = 0.1
+    #: legs may stretch to this fraction of thigh + shin (or as far as the original did)
+    max_extension: float = 0.98
+    #: largest lowering of the root (m)
+    max_root_drop: float = 0.03
+    #: largest horizontal shift of the root (m)
+    max_root_shift: float = 0.01
+    #: time scale (s) of the root adjustment's smoothing
+    root_smooth: float = 0.1
+    #: rounds of ending contacts whose plant is out of reach
+    trim_passes: int = 3
+
+    def validated(self) -> "FootplantOptions":
+        pos = ("height_on", "speed_on", "height_off", "speed_off", "lift_off", "plant_speed", "blend", "max_extension")
+        for name in pos:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"footplant option {name} must be a positive number, got {v!r}")
+        for name in ("min_contact", "min_gap", "ground_window", "max_root_drop", "max_root_shift", "root_smooth"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"footplant option {name} must be a non-negative number, got {v!r}")
+        if self.height_off < self.height_on or self.speed_off < self.speed_on:
+            raise ValueError(
+                "footplant options: height_off >= height_on and speed_off >= speed_on are needed for hysteresis, "
+                f"got heights {self.height_on}/{self.height_off} m and speeds {self.speed_on}/{self.speed_off} m/s"
+            )
+        if not 0 <= self.ground_percentile <= 100:
+            raise ValueError(f"footplant option ground_percentile must be in [0, 100], got {self.ground_percentile}")
+        if self.max_extension > 1:
+            raise ValueError(f"footplant option max_extension must be at most 1 (of thigh + shin), got {self.max_extension}")
+        if isinstance(self.trim_passes, bool) or not isinstance(self.trim_passes, int) or self.trim_passes < 0:
+            raise ValueError(f"footplant option trim_passes must be a non-negative int, got {self.trim_passes!r}")
+        return self
+
+
+#: the defaults (documented on each field of `FootplantOptions`)
+DEFAULT_OPTIONS = FootplantOptions()
+
+
+class Footplants(NamedTuple):
+    """Result of `footplant_cleanup`.
+
+    ``rotations`` and ``translations`` are the cleaned motion (same shapes as the input);
+    ``contacts`` is ``(time, legs, 2)`` bool, the final ankle and toe contacts of each leg;
+    ``root_offset`` is ``(time, 3)``, what was added to the root position (file units).
+    """
+
+    rotations: jax.Array
+    translations: jax.Array
+    contacts: jax.Array
+    root_offset: jax.Array
+
+
+# --------------------------------------------------------------------------- safe maths
+
+
+def _tiny(dtype):
+    # squared lengths below this count as zero (file units are cm or inches: bones are 1-100)
+    return 1e-20 if jnp.finfo(dtype).bits >= 64 else 1e-10
+
+
+def _sq(v):
+    return jnp.sum(v * v, axis=-1)
+
+
+def _safe_norm(v):
+    sq = _sq(v)
+    ok = sq > _tiny(v.dtype)
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, sq, 1.0)), 0.0)
+
+
+def _safe_sqrt(x):
+    """sqrt(max(x, 0)) with a zero (not infinite) gradient at and below 0."""
+    ok = x > _tiny(x.dtype)
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), 0.0)
+
+
+def _safe_normalize(v):
+    """v / |v|, and the zero vector (zero gradient) where |v| is ~0."""
+    sq = _sq(v)
+    ok = sq > _tiny(v.dtype)
+    inv = jnp.where(ok, lax.rsqrt(jnp.where(ok, sq, 1.0)), 0.0)
+    return v * inv[..., None]
+
+
+def _safe_atan2(y, x):
+    ok = (y * y + x * x) > _tiny(x.dtype)
+    return jnp.where(ok, jnp.arctan2(jnp.where(ok, y, 0.0), jnp.where(ok, x, 1.0)), 0.0)
+
+
+def _safe_acos(c):
+    c = jnp.clip(c, -1.0, 1.0)
+    s2 = 1.0 - c * c
+    ok = s2 > _tiny(c.dtype)
+    s = jnp.where(ok, jnp.sqrt(jnp.where(ok, s2, 1.0)), 0.0)
+    return jnp.arctan2(s, c)
+
+
+def _dot(a, b):
+    return jnp.sum(a * b, axis=-1)
+
+
+def _skew(v):
+    z = jnp.zeros_like(v[..., 0])
+    x, y, w = v[..., 0], v[..., 1], v[..., 2]
+    return jnp.stack(
+        [jnp.stack([z, -w, y], -1), jnp.stack([w, z, -x], -1), jnp.stack([-y, x, z], -1)], -2
+    )
+
+
+def _eye_like(v):
+    return jnp.broadcast_to(jnp.eye(3, dtype=v.dtype), v.shape[:-1] + (3, 3))
+
+
+def _axis_angle(axis, angle):
+    """Rodrigues: rotation by ``angle`` about the unit ``axis`` (identity for a zero axis)."""
+    K = _skew(axis)
+    s, c1 = jnp.sin(angle)[..., None, None], (1.0 - jnp.cos(angle))[..., None, None]
+    return _eye_like(axis) + s * K + c1 * (K @ K)
+
+
+def _rotation_between(a, b, weight=None):
+    """The smallest rotation turning direction ``a`` toward ``b``, by ``weight`` (0..1) of its angle.
+
+    Written on ``v = a^ x b^`` (not its unit axis) with a series branch for ``|v| -> 0``,
+    so parallel (and zero) vectors give the identity with finite gradients.
+    """
+    ua, ub = _safe_normalize(a), _safe_normalize(b)
+    v = jnp.cross(ua, ub)
+    c = _dot(ua, ub)
+    s = _safe_norm(v)
+    theta = _safe_atan2(s, c)  # (0, 0) when a or b is zero
+    w = jnp.ones_like(c) if weight is None else weight
+    ang = w * theta
+    small = s < 1e-4
+    s_ = jnp.where(small, 1.0, s)
+    k1 = jnp.where(small, w, jnp.sin(ang) / s_)  # sin(w theta) / |v|
+    k2 = jnp.where(small, 0.5 * w * w, (1.0 - jnp.cos(ang)) / (s_ * s_))  # (1 - cos) / |v|^2
+    K = _skew(v)
+    return _eye_like(v) + k1[..., None, None] * K + k2[..., None, None] * (K @ K)
+
+
+def _mv(R, v):
+    return jnp.einsum("...ab,...b->...a", R, v)
+
+
+def _mT(R):
+    return jnp.swapaxes(R, -1, -2)
+
+
+def _smoothstep(x):
+    x = jnp.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+# --------------------------------------------------------------------------- contacts
+
+
+def _runs(c):
+    """Per frame: the length of its run of equal values, and whether the run is interior."""
+    T = c.shape[0]
+    change = jnp.concatenate([jnp.ones((1,), bool), c[1:] != c[:-1]])
+    rid = jnp.cumsum(change.astype(jnp.int32)) - 1
+    length = jax.ops.segment_sum(jnp.ones((T,), jnp.int32), rid, num_segments=T)[rid]
+    interior = (rid > 0) & (rid < rid[-1])
+    return length, interior
+
+
+def _drop_short(c, min_frames: int):
+    if min_frames <= 1:
+        return c
+    length, _ = _runs(c)
+    return c & (length >= min_frames)
+
+
+def _close_gaps(c, min_frames: int):
+    if min_frames <= 1:
+        return c
+    length, interior = _runs(c)
+    return c | (~c & interior & (length < min_frames))
+
+
+def _hysteresis(enter, leave, height, lift):
+    """(time, k) bool: in contact from an ``enter`` frame until the next ``leave`` frame, or
+    until ``height`` rises more than ``lift`` above its lowest value since the contact began."""
+
+    def step(carry, inp):
+        state, low = carry
+        e, l_, h = inp
+        new = jnp.where(state, ~(l_ | (h - low > lift)), e)
+        low = jnp.where(new, jnp.where(state, jnp.minimum(low, h), h), jnp.inf)
+        return (new, low), new
+
+    init = (jnp.zeros(enter.shape[1:], bool), jnp.full(enter.shape[1:], jnp.inf, height.dtype))
+    _, out = lax.scan(step, init, (enter, leave, height))
+    return out
+
+
+def _speed(x, fps):
+    """Horizontal speed (central differences, one-sided at the ends) of (time, ..., 3) positions."""
+    d = jnp.concatenate([x[1:2] - x[0:1], 0.5 * (x[2:] - x[:-2]), x[-1:] - x[-2:-1]], axis=0)
+    return jnp.sqrt(d[..., 0] ** 2 + d[..., 2] ** 2) * fps
+
+
+def _ground(y, window: int, percentile: float):
+    """Ground level of each column of ``y`` (time, k): running min of the 5-frame median
+    over +-``window`` frames, or (``window`` 0) the ``percentile`` percentile of the whole column."""
+    T = y.shape[0]
+    if window < 1:
+        return jnp.percentile(y, percentile, axis=0)[None]
+    pad = jnp.pad(y, ((2, 2), (0, 0)), mode="edge")
+    med = jnp.median(jnp.stack([pad[i : i + T] for i in range(5)]), axis=0)
+    big = jnp.pad(med, ((window, window), (0, 0)), mode="edge")
+    return lax.reduce_window(big, jnp.inf, lax.min, (2 * window + 1, 1), (1, 1), "VALID")
+
+
+def detect_contacts(feet, fps: float, metres_per_unit: float = 1.0, options: FootplantOptions = DEFAULT_OPTIONS):
+    """Ankle and toe contacts of each foot: ``(time, feet, 2, 3)`` positions -> ``(time, feet, 2)`` bool.
+
+    ``feet[:, i, 0]`` is foot i's ankle, ``feet[:, i, 1]`` its toe (file units). Each joint
+    has its own ground level (``FootplantOptions.ground_window``). The *toe* is in contact
+    while it is low and slow; the *ankle* only while the whole foot is flat (ankle and toe
+    both low) and the ankle is slow, so the heel's roll at heel strike and its rise at
+    toe-off, when the ankle moves although the foot is on the ground, are not ankle
+    contacts (the toe contact covers toe-off). Hysteresis: enter below ``height_on`` and
+    slower than ``speed_on``, leave above ``height_off``, faster than ``speed_off``, or
+    ``lift_off`` above the lowest point since the contact began; then gap closing and minimum duration. Thresholds in metres and m/s. Pure JAX (jit,
+    vmap); no gradient flows through the detection.
+    """
+    o = options
+    T = feet.shape[0]
+    x = lax.stop_gradient(feet).reshape(T, -1, 3) * metres_per_unit
+    h = (x[..., 1] - _ground(x[..., 1], round(o.ground_window * fps), o.ground_percentile)).reshape(feet.shape[:3])
+    v = _speed(x, fps).reshape(feet.shape[:3])
+    low, high = h < o.height_on, h > o.height_off
+    slow, fast = v < o.speed_on, v > o.speed_off
+    both_low = low[..., 0] & low[..., 1]
+    either_high = high[..., 0] | high[..., 1]
+    enter = jnp.stack([both_low & slow[..., 0], low[..., 1] & slow[..., 1]], -1)
+    leave = jnp.stack([either_high | fast[..., 0], high[..., 1] | fast[..., 1]], -1)
+    c = _hysteresis(enter.reshape(T, -1), leave.reshape(T, -1), h.reshape(T, -1), o.lift_off)
+    gap, short = round(o.min_gap * fps), round(o.min_contact * fps)
+    fix = jax.vmap(lambda ci: _drop_short(_close_gaps(ci, gap), short), in_axes=1, out_axes=1)
+    return fix(c).reshape(feet.shape[:3])
+
+
+# --------------------------------------------------------------------------- plants and targets
+
+
+def _plants(c, x, weight):
+    """Weighted mean position of each contact: (segments T + 1, 3), and each frame's segment
+    id (T for none)."""
+    T = c.shape[0]
+    prev = jnp.concatenate([jnp.zeros((1,), bool), c[:-1]])
+    sid = jnp.cumsum((c & ~prev).astype(jnp.int32)) - 1
+    sid = jnp.where(c, sid, T)
+    cf = c.astype(x.dtype) * weight
+    n = jax.ops.segment_sum(cf, sid, num_segments=T + 1)
+    s = jax.ops.segment_sum(x * cf[:, None], sid, num_segments=T + 1)
+    return s / jnp.maximum(n, 1e-6)[:, None], sid
+
+
+def _blend(c, disp, frames: int):
+    """Displacement per frame: ``disp`` in contact, faded out around each contact.
+
+    Returns the (time, 3) displacement and the (time,) weights of the previous (or current)
+    contact and of the next one: their sum is 1 in contact and 0 far from any.
+    """
+    T = c.shape[0]
+    dt = disp.dtype
+    idx = jnp.arange(T)
+    last = lax.cummax(jnp.where(c, idx, -1))
+    nxt = lax.cummin(jnp.where(c, idx, T), reverse=True)
+    has_l, has_n = last >= 0, nxt < T
+    gap = nxt - last - 1
+    R = jnp.where(has_l & has_n & (gap + 1 <= 2 * frames), gap + 1, frames).astype(dt)
+    wl = jnp.where(has_l, _smoothstep(1.0 - (idx - last).astype(dt) / R), 0.0)
+    wn = jnp.where(has_n, _smoothstep(1.0 - (nxt - idx).astype(dt) / R), 0.0)
+    wl = jnp.where(c, 1.0, wl)
+    wn = jnp.where(c, 0.0, wn)
+    d = wl[:, None] * disp[jnp.clip(last, 0, T - 1)] + wn[:, None] * disp[jnp.clip(nxt, 0, T - 1)]
+    return d, wl, wn
+
+
+def _onto_reach(a, t, hip, foot_len, radius):
+    """``a`` if the hip reaches it, else the nearest point to it that keeps the foot's length
+    from the toe ``t`` and is ``radius`` from the hip (the circle where the two spheres meet;
+    the point toward the hip when they do not meet)."""
+    to_hip = hip - t
+    D = jnp.maximum(_safe_norm(to_hip), _tiny(a.dtype))
+    u = _safe_normalize(to_hip)
+    x = jnp.clip((foot_len**2 - radius**2 + D**2) / (2.0 * D), -foot_len, foot_len)
+    rho = _safe_sqrt(foot_len**2 - x**2)
+    centre = t + x[:, None] * u
+    v = a - centre
+    v = v - _dot(v, u)[:, None] * u
+    p = centre + rho[:, None] * _safe_normalize(v)
+    return jnp.where((_sq(a - hip) > radius**2)[:, None], p, a)
+
+
+def _leg_targets(ca, ct, xa, xt, wa, wt, hip, radius, foot_len, foot_len_t, frames):
+    """Ankle target, toe target and the ankle and toe weights of one leg (see the module
+    docstring); ``wa``, ``wt`` weigh each frame in the mean that gives the plant."""
+    T = ca.shape[0]
+    pa, sa = _plants(ca, xa, wa)
+    pt, st = _plants(ct, xt, wt)
+    # a toe contact overlapping an ankle contact: put its plant at the foot's length from it
+    aseg = jax.ops.segment_max(jnp.where(ca & ct, sa, -1), st, num_segments=T + 1)
+    has = aseg >= 0
+    anchor = pa[jnp.clip(aseg, 0, T)]
+    pt = jnp.where(has[:, None], anchor + foot_len * _safe_normalize(pt - anchor), pt)
+    dt_, wt_prev, wt_next = _blend(ct, pt[st] - xt, frames)
+    t = xt + dt_
+    wt = wt_prev + wt_next
+    # without an ankle constraint the foot hangs from the toe target with its original
+    # orientation (the heel rises at toe-off as in the original); the ankle plant then
+    # blends in and out around that
+    free = xa + dt_
+    da, wa_prev, wa_next = _blend(ca, pa[sa] - free, frames)
+    a = free + da
+    # The toe constraint keeps the ankle on the sphere of the foot's length around the toe
+    # target, and (toe-off) within the leg's reach, pivoting the foot about the toe: fully
+    # during a toe contact, except where the ankle is planted itself (its plant wins; the
+    # plants of overlapping contacts already fit the foot). Around a toe contact the weight
+    # fades with the toe's, and gives way to an ankle contact about to start.
+    on_sphere = t + foot_len_t[:, None] * _safe_normalize(a - t)
+    on_sphere = _onto_reach(on_sphere, t, hip, foot_len_t, radius)
+    w = jnp.where(ct, 1.0 - ca.astype(a.dtype), wt * (1.0 - jnp.where(ca, 1.0, wa_next)))
+    a = a + w[:, None] * (on_sphere - a)
+    return a, t, wa_prev + wa_next, wt
+
+
+def _reach(hip, target, radius, drop, shift):
+    """Hip-target distance left after the largest allowed root drop and shift, minus ``radius``."""
+    d = target - hip
+    rho = jnp.sqrt(d[..., 0] ** 2 + d[..., 2] ** 2)
+    dy = hip[..., 1] - target[..., 1]
+    dy = jnp.where(dy > 0, jnp.maximum(dy - drop, 0.0), -dy)
+    rho = jnp.maximum(rho - shift, 0.0)
+    return jnp.sqrt(rho * rho + dy * dy) - radius
+
+
+def _smooth_upper(x, k: int):
+    """A smooth signal >= x (x >= 0): running max over +-2k, then two box filters of +-k."""
+    if k < 1:
+        return x
+    m = lax.reduce_window(jnp.pad(x, (2 * k, 2 * k), mode="edge"), -jnp.inf, lax.max, (4 * k + 1,), (1,), "VALID")
+    for _ in range(2):
+        m = lax.reduce_window(jnp.pad(m, (k, k), mode="edge"), 0.0, lax.add, (2 * k + 1,), (1,), "VALID") / (2 * k + 1)
+    return m
+
+
+def _root_offset(hips, targets, radii, drop_max, shift_max, k):
+    """Root displacement (time, 3) that brings every target within its leg's radius.
+
+    ``hips``, ``targets``: (time, legs, 3); ``radii``: (time, legs).
+    """
+    d = targets - hips
+    rho2 = d[..., 0] ** 2 + d[..., 2] ** 2
+    dy = hips[..., 1] - targets[..., 1]
+    r2 = radii * radii
+    # lower the root: the largest drop any leg needs (capped), smoothed
+    need = dy - _safe_sqrt(r2 - rho2)
+    far = (_sq(d) > r2) & (dy > 0)
+    drop = _smooth_upper(jnp.max(jnp.where(far, jnp.clip(need, 0.0, drop_max), 0.0), axis=1), k)
+    # then shift it horizontally toward the targets still out of reach (capped, smoothed)
+    dy2 = d[..., 1] + drop[:, None]
+    flat = jnp.stack([d[..., 0], d[..., 2]], -1)
+    need = jnp.maximum(_safe_norm(flat) - _safe_sqrt(r2 - dy2 * dy2), 0.0)
+    shift = jnp.sum(need[..., None] * _safe_normalize(flat), axis=1)  # (time, 2)
+    norm = _safe_norm(shift)
+    big = norm > shift_max
+    shift = shift * jnp.where(big, shift_max / jnp.where(big, norm, 1.0), 1.0)[:, None]
+
+    def signed(v):
+        return _smooth_upper(jnp.maximum(v, 0.0), k) - _smooth_upper(jnp.maximum(-v, 0.0), k)
+
+    return jnp.stack([signed(shift[:, 0]), -drop, signed(shift[:, 1])], -1)
+
+
+# --------------------------------------------------------------------------- IK
+
+
+def two_bone_ik(hip, knee, ankle, target, hinge=None, pole=None):
+    """Analytic two-bone IK: world rotation changes that put the ankle on ``target``.
+
+    ``hip``, ``knee``, ``ankle``, ``target`` are ``(..., 3)`` world positions. The knee
+    turns about its hinge (the normal of the hip-knee-ankle plane, ``hinge`` where the leg
+    is straight; with ``hinge`` given the knee always bends forward about it, so a
+    hyperextended knee comes out mirrored to the same flexion) to make ``|ankle - hip| = |target - hip|`` (clamped to the reachable
+    range: an unreachable target gets a straight, or fully folded, leg pointing at it); the
+    hip then turns minimally to aim the ankle at the target, and about the hip-target axis
+    so that the knee lies in the plane through hip, target and ``pole`` (default: the
+    original knee), faded out for nearly straight legs (bends under ~6 degrees).
+
+    Returns ``(G, K)``: ``(..., 3, 3)`` world rotations such that the new hip world rotation
+    is ``G @ W_hip`` and the new knee world rotation ``G @ K @ W_knee``; bone lengths are
+    unchanged because only rotations are.
+    """
+    thigh, shin = knee - hip, ankle - knee
+    l1, l2 = _safe_norm(thigh), _safe_norm(shin)
+    cross = jnp.cross(thigh, shin)
+    denom = jnp.maximum(l1 * l2, _tiny(hip.dtype))
+    sign = jnp.ones_like(l1)
+    if hinge is not None:
+        # the knee bends forward about the hinge: a hyperextended knee has negative bend
+        h = _safe_normalize(hinge)
+        sign = jnp.where(_dot(cross, h) >= 0, 1.0, -1.0)
+        n = _safe_normalize(sign[..., None] * cross + 1e-3 * (l1 * l2)[..., None] * h)
+    else:
+        n = _safe_normalize(cross)
+    phi = sign * _safe_atan2(_safe_norm(cross) / denom, _dot(thigh, shin) / denom)
+    to_target = target - hip
+    d2 = _sq(to_target)
+    phi_new = _safe_acos((d2 - l1 * l1 - l2 * l2) / (2.0 * denom))
+    K = _axis_angle(n, phi_new - phi)
+    ankle1 = knee + _mv(K, shin)
+    Q = _rotation_between(ankle1 - hip, to_target)
+    knee2 = hip + _mv(Q, thigh)
+    u = _safe_normalize(to_target)
+    if pole is None:
+        # the plane through hip, target and the original knee; a hyperextended knee, which
+        # the IK bends forward, is first mirrored across the original hip-ankle line
+        u0 = _safe_normalize(ankle - hip)
+        off = thigh - _dot(thigh, u0)[..., None] * u0
+        p = thigh - (1.0 - sign)[..., None] * off
+    else:
+        p = pole - hip
+    p = p - _dot(p, u)[..., None] * u
+    k = (knee2 - hip) - _dot(knee2 - hip, u)[..., None] * u
+    psi = _safe_atan2(_dot(u, jnp.cross(k, p)), _dot(k, p))
+    # the swivel plane is only defined for a bent leg: full weight once the thigh is 3 degrees
+    # off the hip-target line (a knee bend of about 6 degrees), none for a straight leg
+    bend = _safe_norm(k) / jnp.maximum(l1, _tiny(hip.dtype))
+    psi = psi * _smoothstep(bend / math.sin(math.radians(3.0)))
+    G = _axis_angle(u, psi) @ Q
+    return G, K
+
+
+# --------------------------------------------------------------------------- the core
+
+
+def _chain_to(parents, joints):
+    need = set()
+    for j in joints:
+        while j >= 0 and j not in need:
+            need.add(j)
+            j = parents[j]
+    return sorted(need)
+
+
+def _fk(rotations, translations, parents, needed):
+    W, P = {}, {}
+    for j in needed:
+        p = parents[j]
+        if p < 0:
+            W[j], P[j] = rotations[:, j], translations[:, j]
+        else:
+            W[j] = W[p] @ rotations[:, j]
+            P[j] = P[p] + _mv(W[p], translations[:, j])
+    return W, P
+
+
+def footplant_cleanup(
+    rotations,
+    translations,
+    offsets,
+    parents: tuple,
+    legs: tuple,
+    fps: float,
+    metres_per_unit: float = 1.0,
+    options: FootplantOptions = DEFAULT_OPTIONS,
+) -> Footplants:
+    """Foot-plant clean-up of one motion (pure JAX: jit with the last five arguments static, vmap).
+
+    Args:
+        rotations: ``(time, joints, 3, 3)`` local rotations (``v_parent = R v_child``).
+        translations: ``(time, joints, 3)`` local translations, row 0 the root position
+            (file units). Bone vectors are these translations (the rest offsets, as
+            `locojax.io` readers give them), so bone lengths are kept exactly.
+        offsets: ``(joints, 3)`` rest offsets (the skeleton's); kept in the signature for the
+            batch path, which shares them between motions; the maths uses ``translations``.
+        parents: static tuple, parent of each joint (``-1`` for the root, joint 0).
+        legs: static tuple of ``(hip, knee, ankle, toe)`` joint indices, one per leg
+            (`leg_joints`).
+        fps: frames per second (static).
+        metres_per_unit: file unit in metres (static).
+        options: `FootplantOptions` (static).
+
+    Returns:
+        `Footplants`: cleaned rotations and translations, the contacts used and the root offset.
+    """
+    o = options
+    del offsets
+    if parents[0] != -1:
+        raise ValueError("footplant_cleanup: joint 0 must be the root (parents[0] == -1)")
+    T = rotations.shape[0]
+    if T < 3:
+        raise ValueError(f"footplant_cleanup needs at least 3 frames, got {T}")
+    dtype = rotations.dtype
+    translations = translations.astype(dtype)
+    W, P = _fk(rotations, translations, parents, _chain_to(parents, [leg[3] for leg in legs]))
+    frames = max(1, round(o.blend * fps))
+    short = round(o.min_contact * fps)
+    unit = 1.0 / metres_per_unit
+    drop_max, shift_max = o.max_root_drop * unit, o.max_root_shift * unit
+    smooth = round(o.root_smooth * fps)
+
+    def per_leg(k, src):
+        return jnp.stack([src[leg[k]] for leg in legs], axis=1)
+
+    hip, knee, ankle, toe = (per_leg(k, P) for k in range(4))  # (T, legs, 3)
+    w_hip, w_knee, w_ankle = (per_leg(k, W) for k in range(3))  # (T, legs, 3, 3)
+    tr_knee, tr_ankle, tr_toe = (jnp.stack([translations[:, leg[k]] for leg in legs], axis=1) for k in (1, 2, 3))
+
+    c0 = detect_contacts(jnp.stack([ankle, toe], axis=2), fps, metres_per_unit, o)
+
+    l1, l2 = _safe_norm(tr_knee), _safe_norm(tr_ankle)
+    radius = jnp.minimum(jnp.maximum(o.max_extension * (l1 + l2), _safe_norm(ankle - hip)), l1 + l2)  # (T, legs)
+    foot_t = _safe_norm(tr_toe)
+    foot_mean = jnp.mean(foot_t, axis=0)
+
+    # plants: means over each contact weighted toward its stillest frames
+    v = _speed(lax.stop_gradient(jnp.stack([ankle, toe], axis=2)) * metres_per_unit, fps)  # (T, legs, 2)
+    still = 1.0 / (1.0 + (v / o.plant_speed) ** 2)
+    plan = jax.vmap(
+        lambda ca, ct, xa, xt, wa, wt, h, r, fl, flt: _leg_targets(ca, ct, xa, xt, wa, wt, h, r, fl, flt, frames),
+        in_axes=(1, 1, 1, 1, 1, 1, 1, 1, 0, 1),
+        out_axes=1,
+    )
+    drop_short = jax.vmap(lambda ci: _drop_short(ci, short), in_axes=1, out_axes=1)
+    frozen = [lax.stop_gradient(x) for x in (hip, radius)]
+
+    def round_(i, carry):
+        c, _ = carry
+        tg = plan(c[..., 0], c[..., 1], ankle, toe, still[..., 0], still[..., 1], hip, radius, foot_mean, foot_t)
+        a_tg, t_tg = lax.stop_gradient(tg[0]), lax.stop_gradient(tg[1])
+        strict = _reach(frozen[0], a_tg, frozen[1], 0.0, 0.0) > 0
+        loose = _reach(frozen[0], a_tg, frozen[1], drop_max, shift_max) > 0
+        toe_far = _reach(frozen[0], t_tg, frozen[1] + foot_mean[None], drop_max, shift_max) > 0
+        # Out of reach: end the ankle contact there; if the toe is planted too, already where
+        # the leg would need the root's help (the heel rises at toe-off: the foot pivots about
+        # the toe instead). Where the toe is the only constraint left and even the root
+        # adjustment cannot bring it within the leg's and the foot's length, end that too.
+        ca = c[..., 0] & ~loose & ~(strict & c[..., 1])
+        ct = c[..., 1] & ~(toe_far & ~ca)
+        trimmed = drop_short(jnp.stack([ca, ct], -1).reshape(T, -1)).reshape(c.shape)
+        return jnp.where(i < o.trim_passes, trimmed, c), tg
+
+    init = (c0, (ankle, toe, foot_t, foot_t))
+    c, (a_target, t_target, _, w_toe) = lax.fori_loop(0, o.trim_passes + 1, round_, init)
+
+    delta = _root_offset(hip, a_target, radius, drop_max, shift_max, smooth)
+
+    # hinge axis for straight legs: the walk's mean knee axis, in the hip's frame
+    n_loc = _mv(_mT(w_hip), jnp.cross(knee - hip, ankle - knee))
+    axis = _safe_normalize(jnp.sum(lax.stop_gradient(n_loc), axis=0) + jnp.array([[_tiny(dtype), 0.0, 0.0]], dtype))
+    hinge = _mv(w_hip, jnp.broadcast_to(axis[None], w_hip.shape[:-1]))
+    d3 = delta[:, None]
+    G, Kr = two_bone_ik(hip + d3, knee + d3, ankle + d3, a_target, hinge=hinge)
+    new_hip = G @ w_hip
+    new_knee = G @ Kr @ w_knee
+    foot_vec = _mv(w_ankle, tr_toe)
+    new_foot = _rotation_between(foot_vec, t_target - a_target, w_toe) @ w_ankle
+
+    new_rot = rotations
+    for i, (h, k, a, _) in enumerate(legs):
+        new_rot = new_rot.at[:, h].set(_mT(W[parents[h]]) @ new_hip[:, i])
+        new_rot = new_rot.at[:, k].set(_mT(new_hip[:, i]) @ new_knee[:, i])
+        new_rot = new_rot.at[:, a].set(_mT(new_knee[:, i]) @ new_foot[:, i])
+    new_tr = translations.at[:, 0].add(delta)
+    return Footplants(new_rot, new_tr, c, delta)
+
+
+_STATIC = ("parents", "legs", "fps", "metres_per_unit", "options")
+footplant_cleanup_jit = jax.jit(footplant_cleanup, static_argnames=_STATIC)
+footplant_cleanup_jit.__doc__ = "`footplant_cleanup`, jitted (keyword arguments for the static ones)."
+
+
+@functools.partial(jax.jit, static_argnames=_STATIC)
+def footplant_cleanup_batch(
+    rotations, translations, offsets, parents: tuple, legs: tuple, fps: float, metres_per_unit: float = 1.0,
+    options: FootplantOptions = DEFAULT_OPTIONS,
+) -> Footplants:
+    """`footplant_cleanup` vmapped over a leading batch axis of ``rotations`` (B, T, J, 3, 3)
+    and ``translations`` (B, T, J, 3), one skeleton for all; jitted (static arguments by keyword)."""
+
+    def one(r, t):
+        return footplant_cleanup(r, t, offsets, parents, legs, fps, metres_per_unit, options)
+
+    return jax.vmap(one)(rotations, translations)
+
+
+# --------------------------------------------------------------------------- front ends
+
+
+def leg_joints(skeleton: Skeleton, spec=None) -> tuple:
+    """``((hip, knee, ankle, toe), ...)`` joint indices of the two legs, from the chain spec.
+
+    The first four joints of chains S1 (left leg) and S2 (right leg): e.g. ``lfemur,
+    ltibia, lfoot, ltoes`` (CMU ASF) or ``LeftUpLeg, LeftLeg, LeftFoot, LeftToeBase`` (BVH).
+    ``spec=None`` detects a shipped spec. Each joint must be the previous one's child.
+    """
+    from ..chains import detect_chain_spec
+
+    spec = detect_chain_spec(skeleton) if spec is None else spec
+    out = []
+    for name, joints in spec.chains[:2]:
+        if len(joints) < 4:
+            raise ValueError(
+                f"foot-plant clean-up: chain {name!r} of spec {spec.name!r} has {len(joints)} joints; "
+                "it needs hip, knee, ankle and toe"
+            )
+        idx = tuple(skeleton.index(j) for j in joints[:4])
+        for a, b in itertools.pairwise(idx):
+            if skeleton.parents[b] != a:
+                raise ValueError(
+                    f"foot-plant clean-up: in chain {name!r}, {skeleton.names[b]!r} is not the child of "
+                    f"{skeleton.names[a]!r}; the first four joints must be hip -> knee -> ankle -> toe"
+                )
+        out.append(idx)
+    return tuple(out)
+
+
+def _options(options: FootplantOptions | None, overrides: dict) -> FootplantOptions:
+    base = FootplantOptions() if options is None else options
+    bad = sorted(set(overrides) - set(FootplantOptions._fields))
+    if bad:
+        raise TypeError(f"unknown foot-plant option(s) {bad}; options: {', '.join(FootplantOptions._fields)}")
+    return base._replace(**overrides).validated()
+
+
+def clean_footplants(motion: Motion, spec=None, *, options: FootplantOptions | None = None,
+                     return_contacts: bool = False, **overrides):
+    """Foot-plant clean-up of a `locojax.io.Motion` (numpy in, numpy out, float64).
+
+    ``spec`` (a `locojax.chains.ChainSpec`, default: detected) names the legs; options are
+    `FootplantOptions` fields as keywords (``height_on=0.04``) or an ``options`` object.
+    Returns the cleaned Motion (same skeleton and frame time), and with
+    ``return_contacts=True`` also the ``(time, 2, 2)`` ankle/toe contacts per leg.
+    """
+    o = _options(options, overrides)
+    sk = motion.skeleton
+    legs = leg_joints(sk, spec)
+    res = footplant_cleanup_jit(
+        jnp.asarray(motion.rotations, jnp.float64),
+        jnp.asarray(motion.translations, jnp.float64),
+        jnp.asarray(sk.offsets, jnp.float64),
+        parents=tuple(sk.parents),
+        legs=legs,
+        fps=float(motion.frame_rate),
+        metres_per_unit=float(sk.metres_per_unit),
+        options=o,
+    )
+    out = Motion(sk, motion.frame_time, np.asarray(res.rotations), np.asarray(res.translations))
+    return (out, np.asarray(res.contacts)) if return_contacts else out
+
+
+def clean_chain_rotations(
+    skeleton: Skeleton, spec, fps: float, pelvis_position, pelvis_rotation, chain_rotations,
+    options: FootplantOptions = DEFAULT_OPTIONS,
+):
+    """Clean-up on the synthesis pipeline's arrays (pure JAX: jit, vmap).
+
+    ``skeleton`` and ``spec`` give the joints (their names, parents and ``metres_per_unit``
+    must be static; ``skeleton.offsets`` may be traced, as inside an ``eqx.filter_jit``
+    that takes the model), ``fps`` and ``options`` are static. ``pelvis_position``
+    ``(time, 3)`` in metres, ``pelvis_rotation`` ``(time, 3, 3)`` world, ``chain_rotations``
+    five ``(time, joints, 3, 3)`` local rotations (S1..S5, the spec's order). The skeleton
+    pose is assembled as `locojax.chains.chains_to_motion` does (dropped joints identity,
+    rest offsets, pelvis ancestors identity), cleaned, and split again: returns
+    ``(pelvis_position, pelvis_rotation, chain_rotations)``; only the pelvis position and
+    the leg chains change.
+    """
+    T = pelvis_position.shape[0]
+    dtype = pelvis_position.dtype
+    J = skeleton.n_joints
+    pelvis = skeleton.index(spec.pelvis)
+    offsets = jnp.asarray(skeleton.offsets).astype(dtype)
+    chain = []
+    j = pelvis
+    while j > 0:
+        chain.append(j)
+        j = skeleton.parents[j]
+    above = jnp.sum(offsets[jnp.array(chain, dtype=jnp.int32)], axis=0) if chain else jnp.zeros(3, dtype)
+    idx = [skeleton.index(n) for _, joints in spec.chains for n in joints]
+    mats = jnp.concatenate([pelvis_rotation[:, None].astype(dtype)] + [r.astype(dtype) for r in chain_rotations], axis=1)
+    rot = jnp.broadcast_to(jnp.eye(3, dtype=dtype), (T, J, 3, 3)).at[:, jnp.array([pelvis] + idx)].set(mats)
+    tr = jnp.broadcast_to(offsets[None], (T, J, 3))
+    tr = tr.at[:, 0].set(pelvis_position / skeleton.metres_per_unit - above[None])
+    res = footplant_cleanup(rot, tr, offsets, tuple(skeleton.parents), leg_joints(skeleton, spec), fps,
+                            skeleton.metres_per_unit, options)
+    new_pos = (res.translations[:, 0] + above[None]) * skeleton.metres_per_unit
+    out = [res.rotations[:, jnp.array([skeleton.index(n) for n in joints])] for _, joints in spec.chains]
+    return new_pos, res.rotations[:, pelvis], tuple(out)
