@@ -271,7 +271,9 @@ def _model_height_speed(model, speed: float | None) -> tuple[float, float]:
     return height, speed
 
 
-def _synthesize_to_files(model, spec: str, speed, fps: float, out: str, gif: str | None, html: str | None = None) -> dict:
+def _synthesize_to_files(
+    model, spec: str, speed, fps: float, out: str, gif: str | None, html: str | None = None, cleanup: bool = True
+) -> dict:
     from .io import write_bvh
     from .locomotion import parse_path_spec, path_from_segments
 
@@ -280,7 +282,7 @@ def _synthesize_to_files(model, spec: str, speed, fps: float, out: str, gif: str
     # the model steps at its own rate; the output is resampled to --fps afterwards
     path = path_from_segments(segments, speed=speed, fps=model.fps, height=height)
     with _Progress("synthesize", "walking the path") as progress:
-        motion = loco.synthesize(model, path, fps=fps)
+        motion = loco.synthesize(model, path, fps=fps, cleanup=cleanup)
         progress("writing BVH", 0.5 if gif else 0.9)
         with atomic_path(out) as tmp_bvh, _viewer_beside(html, [motion], ["synthesised"], paths=[path]):
             write_bvh(tmp_bvh, motion)
@@ -380,14 +382,17 @@ def identify(files, asf, preset, refine, fps, out):
 @click.option("--path", "spec", required=True, metavar="SPEC",
               help="Pelvis path, segments separated by ';': 'line L' (metres), 'arc R DEG' "
                    "(radius in metres, positive turns left), 'bezier x1 z1 x2 z2 x3 z3', "
-                   "'polyline [r=R] x1 z1 ...' (local left/forward metres). "
+                   "'polyline [r=R] x1 z1 ...' (local left/forward metres); end a segment "
+                   "with '@V' to walk it at V m/s. "
                    f"Example: '{DEFAULT_PATH_SPEC}'.")
 @click.option("--speed", type=float, default=None, metavar="M_PER_S", help="Walking speed in m/s (default: the model's training speed).")
 @click.option("--fps", type=float, default=120.0, show_default=True, help="Frame rate of the output.")
 @click.option("--out", required=True, metavar="WALK.bvh", help="Output BVH file.")
 @click.option("--gif", default=None, metavar="WALK.gif", help="Also write an animated GIF (a 3D view following the walker).")
 @click.option("--html", default=None, metavar="WALK.html", help="Also write the walk viewer: one self-contained HTML page to open in a browser.")
-def synthesize(model_path, spec, speed, fps, out, gif, html):
+@click.option("--cleanup/--no-cleanup", default=True, show_default=True,
+              help="Foot-plant clean-up: planted feet held in place by leg IK on the character's own bones.")
+def synthesize(model_path, spec, speed, fps, out, gif, html, cleanup):
     """Synthesise a walk along a path and write it as BVH.
 
     Example: locojax synthesize --path "line 3; arc 1.5 90; line 2" --out walk.bvh --gif walk.gif
@@ -405,7 +410,7 @@ def synthesize(model_path, spec, speed, fps, out, gif, html):
     if html is not None:
         _check_output(html, "HTML output")
     model = _load_model(model_path)
-    info = _synthesize_to_files(model, spec, speed, fps, out, gif, html)
+    info = _synthesize_to_files(model, spec, speed, fps, out, gif, html, cleanup)
     extra = "".join(f" and {x}" for x in (gif, html) if x)
     click.echo(f"synthesised {info['seconds']:.2f} s ({info['frames']} frames at {fps:g} fps, {info['speed']:.2f} m/s) along '{spec}'; wrote {out}{extra}")
 

@@ -220,6 +220,48 @@ def test_synthesis_follows_the_path(pretrained, walk_path, walk):
     assert np.ptp(walk.rotations[:, pretrained.skeleton.index("lfemur")].reshape(-1, 9), axis=0).max() > 0.2
 
 
+def _toe_stride_frequency(motion, heading_from):
+    """Stride frequency (Hz) from the toes' separation along the path (independent of the
+    model's own phase): the dominant frequency in 0.4-1.6 Hz, zero-padded FFT."""
+    sk = motion.skeleton
+    pos = motion.positions() * sk.metres_per_unit
+    sep = pos[:, sk.index("ltoes"), [0, 2]] - pos[:, sk.index("rtoes"), [0, 2]]
+    d = np.gradient(heading_from[:, [0, 2]], axis=0)
+    lead = np.sum(sep * d / np.linalg.norm(d, axis=1, keepdims=True), axis=1)
+    spec = np.abs(np.fft.rfft((lead - lead.mean()) * np.hanning(len(lead)), 1 << 16))
+    f = np.fft.rfftfreq(1 << 16, motion.frame_time)
+    band = (f > 0.4) & (f < 1.6)
+    return f[band][spec[band].argmax()]
+
+
+def test_long_walk_keeps_stepping_at_the_cadence_law(pretrained):
+    """60 s along a line: the toes step in the last 10 s as in the first, at the rate the
+    model's cadence law gives for the speed (the stride modes are on the unit circle)."""
+    v = 1.2
+    path = loco.path_from_spec("line 72", speed=v, fps=pretrained.fps, height=float(pretrained.pelvis_height))
+    walk = loco.synthesize(pretrained, path, cleanup=False)
+    n = int(10 * pretrained.fps)
+    first = _toe_stride_frequency(walk.select_frames(slice(0, n)), path[:n])
+    last = _toe_stride_frequency(walk.select_frames(slice(-n, None)), path[-n:])
+    law = float(pretrained.gait.stride_frequency(v))
+    assert first == pytest.approx(law, rel=0.03) and last == pytest.approx(first, rel=0.03)
+    root = _metres(walk)
+    assert root[-n:, 1].std() > 0.5 * root[:n, 1].std() > 0.002  # the bob does not die out
+
+
+def test_cleanup_plants_the_feet_and_keeps_the_bones(pretrained, walk_path):
+    raw = loco.synthesize(pretrained, walk_path, cleanup=False)
+    clean = loco.synthesize(pretrained, walk_path)
+    assert loco.foot_skate(clean) < 0.6 * loco.foot_skate(raw)
+    # bone lengths: distances between every joint and its parent, from forward kinematics
+    sk = clean.skeleton
+    for m in (raw, clean):
+        p = m.positions()
+        for j in range(1, sk.n_joints):
+            d = np.linalg.norm(p[:, j] - p[:, sk.parents[j]], axis=1)
+            np.testing.assert_allclose(d, np.linalg.norm(sk.offsets[j]), rtol=1e-9, atol=1e-9)
+
+
 @pytest.mark.parametrize("fps", [None, 30.0])
 def test_written_bvh_has_the_frames_and_time_asked_for(tmp_path, pretrained, walk_path, fps):
     motion = loco.synthesize(pretrained, walk_path, fps=fps)

@@ -25,6 +25,7 @@ from ._features import (
     ps_target,
 )
 from ._model import LocomotionModel
+from ._footplant import clean_chain_rotations, clean_footplants
 from ._gait import path_speed_turn
 from ._paths import heading_from_path, split_path
 from ._preset import Preset
@@ -179,19 +180,25 @@ def check_speed(model: LocomotionModel, main, *, real: bool = False) -> None:
         )
 
 
-def synthesize(model: LocomotionModel, path, *, real: bool = False, fps: float | None = None) -> Motion:
+def synthesize(
+    model: LocomotionModel, path, *, real: bool = False, fps: float | None = None, cleanup: bool = True
+) -> Motion:
     """A walk along ``path``: a (time, 3) pelvis path in metres sampled at the model's rate.
 
     ``real=False`` (an artificial path: line, arc, Bezier, polyline) takes the path as the
     intended path Xbar and adds the gait generator's zig-zag; ``real=True`` (a
     recorded pelvis path, see ``real_path_from_motion``) splits it into Xbar + Xtilde
     (eq. 19-20) and uses it as is. ``fps`` resamples the output (default: the model's).
-    Returns a :class:`Motion` on the model's skeleton.
+    ``cleanup`` holds planted feet in place (`clean_footplants`: contact detection, one
+    plant per contact, two-bone leg IK with a small root adjustment; bone lengths kept).
+    Returns a :class:`Motion` on the model's skeleton. ValueError for a malformed path
+    or speeds outside what the model can walk (`check_speed`).
     """
     p = _check_path(path)
     main, full = (split_path(p, model.fps)[0], p) if real else (p, None)
     check_speed(model, main, real=real)
-    return walk(model, main, full, fps)
+    motion = walk(model, main, full, fps)
+    return clean_footplants(motion, model.spec) if cleanup else motion
 
 
 def walk(model: LocomotionModel, main, full=None, fps: float | None = None) -> Motion:
@@ -223,13 +230,18 @@ def _to_motion(model, full, pelvis_R, outs, fps) -> Motion:
 
 
 def synthesize_batch(
-    model: LocomotionModel, paths: Float[Array, "batch time 3"], *, dtype=jnp.float32, chunk: int | None = None
+    model: LocomotionModel,
+    paths: Float[Array, "batch time 3"],
+    *,
+    dtype=jnp.float32,
+    chunk: int | None = None,
+    cleanup: bool = True,
 ):
     """Many characters at once: artificial paths (batch, time, 3) -> joint Euler angles.
 
-    One jit-compiled, vmapped call rolls out the oscillator, PS and the five chains for
-    every path and converts every chain joint's exp-map to Euler angles in its BVH
-    channel order. Runs in ``dtype`` (float32 by default: synthesis needs no float64).
+    One jit-compiled, vmapped call rolls out the gait generator, PS and the five chains
+    for every path, holds planted feet in place (``cleanup``, as in `synthesize`) and
+    converts every chain joint's rotation to Euler angles in its BVH channel order. Runs in ``dtype`` (float32 by default: synthesis needs no float64).
     ``chunk`` (paths per chunk, default: the whole batch) bounds peak memory: inside the
     same jitted call the batch is processed ``chunk`` paths at a time (``lax.map`` over
     vmapped chunks), with the same results. Unchunked, the per-frame intermediates take
@@ -243,23 +255,33 @@ def synthesize_batch(
         raise ValueError(f"paths must have shape (batch, time, 3), got {paths.shape}")
     if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
         raise ValueError(f"chunk must be a positive int (paths per chunk) or None, got {chunk!r}")
+    for k, p in enumerate(np.asarray(paths)):
+        try:
+            check_speed(model, _check_path(p))
+        except ValueError as e:
+            raise ValueError(f"paths[{k}]: {e}") from None
     cast = jax.tree_util.tree_map(lambda a: a.astype(dtype) if eqx.is_inexact_array(a) else a, model)
-    return _batch_jit(cast, paths.astype(dtype), chunk)
+    return _batch_jit(cast, paths.astype(dtype), chunk, bool(cleanup))
 
 
 @eqx.filter_jit
-def _batch_jit(model, paths, chunk=None):
+def _batch_jit(model, paths, chunk=None, cleanup=True):
     orders = euler_orders(model)
 
     def one(main):
         full, psi, pelvis_R, outs = drive(model, main, None, model.fps)
+        if cleanup:
+            mats = tuple(_rot.expmap_to_matrix(o.reshape(o.shape[0], -1, 3)) for o in outs)
+            full, pelvis_R, mats = clean_chain_rotations(model.skeleton, model.spec, model.fps, full, pelvis_R, mats)
+            joints = [[m[:, j] for j in range(m.shape[1])] for m in mats]
+            euler = _rot.matrix_to_euler
+        else:
+            joints = [[o[:, 3 * j : 3 * j + 3] for j in range(o.shape[1] // 3)] for o in outs]
+            euler = _rot.expmap_to_euler
         pelvis = _rot.matrix_to_euler(pelvis_R, orders[0], degrees=True)
         chains = tuple(
-            jnp.stack(
-                [_rot.expmap_to_euler(o[:, 3 * j : 3 * j + 3], order, degrees=True) for j, order in enumerate(chain)],
-                axis=1,
-            )
-            for o, chain in zip(outs, orders[1:])
+            jnp.stack([euler(x, order, degrees=True) for x, order in zip(js, chain)], axis=1)
+            for js, chain in zip(joints, orders[1:])
         )
         return full, pelvis, chains
 
