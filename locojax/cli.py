@@ -14,7 +14,9 @@ import math
 import os
 import pathlib
 import sys
+import tempfile
 import time
+import warnings
 
 import click
 
@@ -67,6 +69,10 @@ def _debug() -> bool:
     return os.environ.get("LOCOJAX_DEBUG", "") not in ("", "0", "false", "no")
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    click.echo(f"locojax: warning: {_one_line(str(message))}", err=True)
+
+
 def _fail(message: str, code: int) -> int:
     click.echo(f"locojax: error: {message}", err=True)
     return code
@@ -76,6 +82,11 @@ class _Group(click.Group):
     """A click group whose ``main`` is the single error boundary of the command line."""
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning  # one line each, like the errors
+            return self._main(args, prog_name, complete_var, standalone_mode, **extra)
+
+    def _main(self, args, prog_name, complete_var, standalone_mode, **extra):
         try:
             rv = super().main(
                 args, prog_name or "locojax", complete_var, standalone_mode=False, **extra
@@ -146,15 +157,33 @@ def _existing_file(path: str, what: str) -> pathlib.Path:
     return p
 
 
-def _check_output(path: str, what: str) -> pathlib.Path:
-    """Fail before any long work if ``path`` cannot be written."""
+def _check_output(path: str, what: str, suffix: str | None = None) -> pathlib.Path:
+    """Fail before any long work if ``path`` cannot be written (or, with ``suffix``, does
+    not end in it): a probe file is created and removed in its directory, which also
+    catches permissions, read-only file systems and full inode tables."""
     p = pathlib.Path(path)
+    if suffix is not None and p.suffix.lower() != suffix:
+        raise ValueError(f"the {what} {path!r} must end in {suffix} (it is written as {suffix[1:].upper()} data)")
     parent = p.parent if str(p.parent) else pathlib.Path(".")
     if not parent.is_dir():
         raise FileNotFoundError(errno.ENOENT, f"cannot write the {what}: its directory does not exist", str(parent))
     if p.is_dir():
         raise IsADirectoryError(errno.EISDIR, f"the {what} path is a directory", str(p))
+    if p.exists() and not os.access(p, os.W_OK):
+        raise PermissionError(errno.EACCES, f"cannot write the {what}: permission denied", str(p))
+    try:
+        fd, probe = tempfile.mkstemp(dir=parent, prefix=f".{p.name}.", suffix=".probe")
+    except OSError as err:
+        raise type(err)(err.errno, f"cannot write the {what}: {err.strerror or err}", str(p)) from None
+    os.close(fd)
+    os.unlink(probe)
     return p
+
+
+def _short(text: str, limit: int = 80) -> str:
+    """``text`` on one line, cut to ``limit`` characters (a path spec can be any length)."""
+    text = _one_line(text)
+    return text if len(text) <= limit else text[: limit - 25] + f"... ({len(text)} characters)"
 
 
 def _find_asf(amc: pathlib.Path) -> pathlib.Path:
@@ -247,8 +276,12 @@ def _synthesize_to_files(model, spec: str, speed, fps: float, out: str, gif: str
     from .io import write_bvh
     from .locomotion import parse_path_spec, path_from_segments
 
+    from .locomotion._limits import check_segments_size
+
     segments = parse_path_spec(spec)
     height, speed = _model_height_speed(model, speed)
+    # frames = length / speed x fps at the model's rate and at the output rate, before any work
+    check_segments_size(segments, speed, max(float(fps), float(model.fps)))
     # the model steps at its own rate; the output is resampled to --fps afterwards
     path = path_from_segments(segments, speed=speed, fps=model.fps, height=height)
     motion = loco.synthesize(model, path, fps=fps)
@@ -317,8 +350,11 @@ def cli():
               help="Also refine each chain by minimising its simulation error on the trials "
                    "(default: off; about 3x slower, +1.7 points held-out VAF on subject 07).")
 @click.option("--fps", type=float, default=120.0, show_default=True, help="Frame rate of AMC trials (AMC files carry none).")
+@click.option("--max-order", type=click.IntRange(min=1), default=None, metavar="N",
+              help="Cap the order of every model (PS, S1..S5, oscillation) at N, for few or short "
+                   "trials (default: the preset's orders; horizons are lowered to fit the data anyway).")
 @click.option("--out", "out", required=True, metavar="MODEL", help="Where to save the identified model.")
-def identify(files, asf, preset, refine, fps, out):
+def identify(files, asf, preset, refine, fps, max_order, out):
     """Identify a locomotion model from walking trials FILE... (BVH or AMC).
 
     Every trial must have the same skeleton layout (joint names and hierarchy); bone
@@ -331,10 +367,15 @@ def identify(files, asf, preset, refine, fps, out):
     identify_locomotion = loco.identify_locomotion
     motions = load_trials(files, asf, fps=fps)
     kwargs = {} if refine is None else {"refine": refine}
+    chosen = PRESETS[preset]
+    if max_order is not None:
+        import dataclasses
+
+        chosen = dataclasses.replace(chosen, orders=tuple(min(n, max_order) for n in chosen.orders))
     progress = _Progress("identify")
     start = time.perf_counter()
     try:
-        model = identify_locomotion(motions, preset=preset, progress=progress, **kwargs)
+        model = identify_locomotion(motions, preset=chosen if max_order is not None else preset, progress=progress, **kwargs)
     finally:
         progress.close()
     seconds = time.perf_counter() - start
@@ -369,11 +410,11 @@ def synthesize(model_path, spec, speed, fps, out, gif):
         raise click.BadParameter(f"must be a positive number of frames per second, got {fps}", param_hint="--fps")
     _check_output(out, "BVH output")
     if gif is not None:
-        _check_output(gif, "GIF output")
+        _check_output(gif, "GIF output", suffix=".gif")
     model = _load_model(model_path)
     info = _synthesize_to_files(model, spec, speed, fps, out, gif)
     extra = f" and {gif}" if gif else ""
-    click.echo(f"synthesised {info['seconds']:.2f} s ({info['frames']} frames at {fps:g} fps, {info['speed']:.2f} m/s) along '{spec}'; wrote {out}{extra}")
+    click.echo(f"synthesised {info['seconds']:.2f} s ({info['frames']} frames at {fps:g} fps, {info['speed']:.2f} m/s) along '{_short(spec)}'; wrote {out}{extra}")
 
 
 @cli.command()
@@ -419,6 +460,8 @@ def demo(data_dir, out_dir, spec):
     out = pathlib.Path(out_dir)
     if not out.is_dir():
         raise FileNotFoundError(errno.ENOENT, "output directory does not exist", str(out))
+    _check_output(str(out / "demo.bvh"), "BVH output")
+    _check_output(str(out / "demo.gif"), "GIF output")
     data = cmu_data_dir(data_dir)
     if data is not None:
         asf, trials = subject_16(data)
@@ -445,7 +488,7 @@ def demo(data_dir, out_dir, spec):
         model = _load_model(None)
     bvh, gif = out / "demo.bvh", out / "demo.gif"
     info = _synthesize_to_files(model, spec, None, 120.0, str(bvh), str(gif))
-    click.echo(f"synthesised {info['seconds']:.2f} s of walking along '{spec}'; wrote {bvh} and {gif}")
+    click.echo(f"synthesised {info['seconds']:.2f} s of walking along '{_short(spec)}'; wrote {bvh} and {gif}")
 
 
 def main(argv=None) -> None:

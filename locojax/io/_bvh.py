@@ -456,12 +456,19 @@ def write_bvh(
     emit(0, 0)
     out += ["MOTION", f"Frames: {n_t}", f"Frame Time: {motion.frame_time!r}"]
     text = "\n".join(out) + "\n"
-    if columns:
-        data = np.stack(columns, axis=1)
-        data = np.where(np.abs(data) < 0.5 * 10.0 ** (-precision), 0.0, data)  # no "-0.000000"
-        body = "\n".join(" ".join(f"{x:.{precision}f}" for x in row) for row in data.tolist())
-        text += body + ("\n" if n_t else "")
-    else:
-        text += "\n" * n_t
     with atomic_write(path, "wb") as f:
         f.write(text.encode("utf-8"))
+        # Frames are formatted and written a block at a time: the text of a long walk
+        # (about 1 KB per frame) is never held in memory whole.
+        for lo in range(0, n_t, _ROWS_PER_WRITE):
+            rows = slice(lo, min(lo + _ROWS_PER_WRITE, n_t))
+            if columns:
+                data = np.stack([c[rows] for c in columns], axis=1)
+                data = np.where(np.abs(data) < 0.5 * 10.0 ** (-precision), 0.0, data)  # no "-0.000000"
+                body = "".join(" ".join(f"{x:.{precision}f}" for x in row) + "\n" for row in data.tolist())
+            else:
+                body = "\n" * (rows.stop - rows.start)
+            f.write(body.encode("utf-8"))
+
+
+_ROWS_PER_WRITE = 1024  # frames formatted per write in write_bvh

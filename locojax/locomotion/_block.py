@@ -1,5 +1,7 @@
 """One identified linear block of the locomotion model, with its normalisation."""
 
+import warnings
+
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -34,8 +36,47 @@ class Block(eqx.Module):
         return estimate_x0(self.model, self.normalise(u), y - self.y_mean[None, :])
 
 
-def fit_block(us, ys, order, horizon, *, stable, max_radius) -> tuple[Block, list]:
-    """Multi-experiment PO-MOESP on normalised data; returns the block and per-trial x0."""
+def _fits(lengths, s, q) -> bool:
+    # PO-MOESP's data needs at horizon s (block rows): every experiment has 2 s samples and
+    # the stacked Hankel matrix has at least as many columns, sum(T_k - 2 s + 1), as rows 2 s q
+    return all(T >= 2 * s for T in lengths) and sum(T - 2 * s + 1 for T in lengths) >= 2 * s * q
+
+
+def block_horizon(lengths, order, horizon, q, name="block") -> int:
+    """The horizon to identify with: ``horizon``, lowered (not below ``order + 1``) until
+    the trials give enough Hankel columns. Few or short trials then still identify the
+    preset's orders; each block row less costs a little noise rejection. Raises
+    ``ValueError`` naming the block, the frames it has and those it needs when even
+    ``order + 1`` rows do not fit."""
+    s = horizon
+    while s > order + 1 and not _fits(lengths, s, q):
+        s -= 1
+    if _fits(lengths, s, q):
+        if s < horizon:
+            warnings.warn(
+                f"{name}: {sum(lengths)} frames in {len(lengths)} trial{'s' if len(lengths) != 1 else ''} are too few for horizon {horizon} "
+                f"at {q} channels; identified with horizon {s} (more or longer trials keep {horizon})",
+                UserWarning,
+                stacklevel=3,
+            )
+        return s
+    K, s = len(lengths), order + 1
+    need = 2 * s * q + K * (2 * s - 1)
+    best = next((n for n in range(order - 1, 0, -1) if _fits(lengths, n + 1, q)), None)
+    hint = f"lower the orders to {best} (command line: --max-order {best})" if best else "give longer trials"
+    raise ValueError(
+        f"{name} (order {order}, {q} input and output channels) needs at least {need} frames over "
+        f"{K} trial{'s' if K != 1 else ''} (horizon {s}), but they have {sum(lengths)}; "
+        f"give more or longer trials, or {hint}"
+    )
+
+
+def fit_block(us, ys, order, horizon, *, stable, max_radius, name="block") -> tuple[Block, list]:
+    """Multi-experiment PO-MOESP on normalised data; returns the block and per-trial x0.
+
+    ``horizon`` is lowered where the trials are too few for it (`block_horizon`); ``name``
+    (PS, S1..S5, oscillation) labels its messages."""
+    horizon = block_horizon([len(y) for y in ys], order, horizon, us[0].shape[1] + ys[0].shape[1], name)
     cat_u = np.concatenate(us)
     u_mean = cat_u.mean(0) if cat_u.shape[1] else np.zeros(0)
     u_scale = np.maximum(cat_u.std(0), 1e-8) if cat_u.shape[1] else np.ones(0)

@@ -1,6 +1,7 @@
 """Identification of a locomotion model from recorded trials (method.md sections 5-6)."""
 
 import dataclasses
+import hashlib
 import math
 import warnings
 from collections.abc import Callable, Sequence
@@ -75,6 +76,15 @@ def trial_signals(motion: Motion, spec) -> TrialSignals:
     )
 
 
+#: Shortest trial identification accepts (s): about one stride of normal walking, so that
+#: every trial shows a whole gait cycle (the stride phase comes from the pelvis sway).
+MIN_TRIAL_SECONDS = 1.0
+#: A trial whose joints all stay within this angle (rad) of their first pose, or whose
+#: pelvis stays within MIN_TRAVEL_M of its start on the ground, is not a walk.
+MOTIONLESS_RAD = 1e-4
+MIN_TRAVEL_M = 0.05
+
+
 def _check_trials(motions: Sequence[Motion], spec) -> None:
     if not motions:
         raise ValueError("identify_locomotion: give at least one trial")
@@ -86,6 +96,54 @@ def _check_trials(motions: Sequence[Motion], spec) -> None:
                 f"identify_locomotion: trial {k} has frame time {m.frame_time:.6g} s, trial 0 has "
                 f"{ft:.6g} s; resample the trials to one frame rate"
             )
+        need = math.ceil(MIN_TRIAL_SECONDS / m.frame_time)
+        if m.n_frames < need:
+            raise ValueError(
+                f"identify_locomotion: trial {k} has {m.n_frames} frames ({m.n_frames * m.frame_time:.3g} s); "
+                f"a walking trial needs at least {need} frames ({MIN_TRIAL_SECONDS:g} s, about one stride); "
+                "drop it or give a longer recording"
+            )
+        check_motion(m, f"identify_locomotion: trial {k}")
+    _warn_duplicates(motions)
+
+
+def check_motion(motion: Motion, what: str) -> None:
+    """Refuse a trial that does not walk: all joints frozen, or a pelvis that stays put."""
+    rot = np.asarray(motion.rotations, np.float64)
+    # angle between each frame's rotation and the first frame's: |R_t - R_0|_F = 2 sqrt(2) sin(theta / 2)
+    turn = float(np.max(np.linalg.norm(rot - rot[:1], axis=(-2, -1)), initial=0.0)) / (2.0 * math.sqrt(2.0))
+    root = np.asarray(motion.translations, np.float64)[:, 0, :] * float(motion.skeleton.metres_per_unit)
+    travel = float(np.max(np.linalg.norm(root[:, [0, 2]] - root[:1, [0, 2]], axis=1), initial=0.0))
+    if turn < MOTIONLESS_RAD:
+        raise ValueError(
+            f"{what} has no motion: over its {motion.n_frames} frames no joint turns more than "
+            f"{math.degrees(2 * math.asin(min(turn, 1.0))):.2g} degrees (one pose repeated?); give walking trials"
+        )
+    if travel < MIN_TRAVEL_M:
+        raise ValueError(
+            f"{what}: its pelvis stays within {travel:.3g} m of its start over {motion.n_frames} frames "
+            f"(at least {MIN_TRAVEL_M:g} m needed); the model learns walking along a path, so give trials "
+            "that walk (not in place or on a treadmill)"
+        )
+
+
+def _warn_duplicates(motions: Sequence[Motion]) -> None:
+    """Warn about trials with identical data (the same file given twice, or a copy)."""
+    seen: dict[bytes, int] = {}
+    for k, m in enumerate(motions):
+        digest = hashlib.sha256()
+        for a in (m.rotations, m.translations):
+            digest.update(np.ascontiguousarray(np.asarray(a, np.float64)).tobytes())
+        key = digest.digest()
+        if key in seen:
+            warnings.warn(
+                f"identify_locomotion: trial {k} is identical to trial {seen[key]} (the same recording "
+                "given twice?); it adds no information and weights that walk twice",
+                UserWarning,
+                stacklevel=3,
+            )
+        else:
+            seen[key] = k
 
 
 def check_layout(spec, skeleton, what: str) -> None:
@@ -138,7 +196,7 @@ def identify_locomotion(
     feats = [np.asarray(path_features(preset, t.phase, t.speed, t.turn, gait.speed_ref)) for t in trials]
     ps_u = [np.asarray(ps_input(preset, t.full, f)) for t, f in zip(trials, feats)]
     ps_y = [np.asarray(ps_target(preset, t.pelvis_R, t.psi)) for t in trials]
-    ps, ps_x0 = fit_block(ps_u, ps_y, o[0], h[0], stable=stab, max_radius=rmax)
+    ps, ps_x0 = fit_block(ps_u, ps_y, o[0], h[0], stable=stab, max_radius=rmax, name="PS")
     ps_gen = [np.asarray(ps.run(u, x0)) for u, x0 in zip(ps_u, ps_x0)]  # section IV.2
 
     chain_u = []
@@ -151,7 +209,7 @@ def identify_locomotion(
         say(f"{CHAIN_NAMES[k]} ({spec.chains[k][0]})")
         us = [u[:, list(chain_columns(preset, k))] for u in full_inputs]
         ys = [t.chains[k] for t in trials]
-        b, x0 = fit_block(us, ys, o[1 + k], h[1 + k], stable=stab, max_radius=rmax)
+        b, x0 = fit_block(us, ys, o[1 + k], h[1 + k], stable=stab, max_radius=rmax, name=CHAIN_NAMES[k])
         if refine:
             say(f"refining {CHAIN_NAMES[k]}")
             b, x0 = _refine_block(b, us, ys, x0, rmax)

@@ -44,6 +44,8 @@ estimated for the first training trial; the gait generator starts from that tria
 first stride phase, so synthesis starts from one consistent, recorded gait phase.
 """
 
+import hashlib
+import io
 import json
 import os
 
@@ -59,7 +61,11 @@ from ._block import Block, zero_block
 from ._gait import GaitModel, zero_gait
 from ._preset import CHAIN_NAMES, Preset
 
-FORMAT_VERSION = 2
+#: Model file format. 2: magic line, JSON header, equinox leaves (the gait generator's
+#: layout). 3: the header also holds ``data_sha256``, the SHA-256 of every byte after the
+#: header line, checked on load; format 2 files carry none and load unchecked.
+FORMAT_VERSION = 3
+_OLDEST_VERSION = 2  # the oldest format this locojax reads
 _MAGIC = b"LOCOJAX-LOCOMOTION-MODEL\n"
 
 
@@ -125,10 +131,14 @@ class LocomotionModel(eqx.Module):
             "gait_harmonics": self.gait.harmonics,
         }
         arrays = (self.ps, self.chains, self.gait, self.pelvis_height, self.walking_speed)
+        data = io.BytesIO()
+        eqx.tree_serialise_leaves(data, arrays)
+        data = data.getvalue()
+        header["data_sha256"] = hashlib.sha256(data).hexdigest()
         with atomic_write(path, "wb") as f:
             f.write(_MAGIC)
             f.write(json.dumps(header).encode() + b"\n")
-            eqx.tree_serialise_leaves(f, arrays)
+            f.write(data)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "LocomotionModel":
@@ -141,10 +151,10 @@ class LocomotionModel(eqx.Module):
                 version = int(header["format_version"])
             except (ValueError, KeyError, TypeError) as e:
                 raise ValueError(f"{os.fspath(path)}: corrupt model header ({e})") from None
-            if version < FORMAT_VERSION:
+            if version < _OLDEST_VERSION:
                 raise ValueError(
                     f"{os.fspath(path)}: model format version {version} predates the gait generator of this "
-                    f"locojax (format {FORMAT_VERSION}); identify the model again from its trials"
+                    f"locojax (format {_OLDEST_VERSION}); identify the model again from its trials"
                 )
             if version > FORMAT_VERSION:
                 raise ValueError(
@@ -154,10 +164,12 @@ class LocomotionModel(eqx.Module):
             shapes = header["shapes"]
             like_blocks = [zero_block(*shapes[k]) for k in ("PS",) + CHAIN_NAMES]
             like = (like_blocks[0], tuple(like_blocks[1:6]), zero_gait(header["gait_harmonics"]), jnp.zeros(()), jnp.zeros(()))
-            try:
-                ps, chains, gait, height, speed = eqx.tree_deserialise_leaves(f, like)
-            except Exception as e:  # equinox raises various errors on truncated data
-                raise ValueError(f"{os.fspath(path)}: corrupt or truncated model data ({e})") from None
+            data = f.read()
+        _check_data(path, header, data)
+        try:
+            ps, chains, gait, height, speed = eqx.tree_deserialise_leaves(io.BytesIO(data), like)
+        except Exception as e:  # equinox raises various errors on truncated data
+            raise ValueError(f"{os.fspath(path)}: corrupt or truncated model data ({e})") from None
         return cls(
             ps=ps,
             chains=tuple(chains),
@@ -170,6 +182,23 @@ class LocomotionModel(eqx.Module):
             frame_time=float(header["frame_time"]),
         )
 
+
+
+def _check_data(path, header: dict, data: bytes) -> None:
+    """Compare the array data with the header's SHA-256 (format 3 on); files of format 2
+    carry none and load unchecked."""
+    expected = header.get("data_sha256")
+    if expected is None:
+        if int(header["format_version"]) >= 3:
+            raise ValueError(f"{os.fspath(path)}: corrupt model header (no data_sha256 in a format-3 file)")
+        return
+    actual = hashlib.sha256(data).hexdigest()
+    if actual != expected:
+        raise ValueError(
+            f"{os.fspath(path)}: the model file is corrupt: its array data ({len(data)} bytes) do not match "
+            f"the checksum in its header (sha256 {actual[:12]}... instead of {str(expected)[:12]}...); "
+            "the file changed after it was saved: restore a copy or identify the model again"
+        )
 
 
 def _skeleton_to_dict(sk: Skeleton) -> dict:

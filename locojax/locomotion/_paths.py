@@ -29,6 +29,8 @@ import numpy as np
 import scipy.signal
 from jaxtyping import Array, Float
 
+from ._limits import check_segments_size, check_synthesis_size, polygon_length
+
 # Dense tracing step of the ground-plane curve before arc-length resampling. The linear
 # interpolation error on an arc is the sagitta step^2 / (8 R): 3 micrometres at R = 1 m.
 _TRACE_STEP = 0.005
@@ -321,11 +323,15 @@ def parse_path_spec(spec: str) -> list[Segment]:
     return segments
 
 
+# A decimal number in ASCII: float() alone also takes other scripts' digits ("３"),
+# underscores ("1_000") and "inf"/"nan" words, which a path spec should not.
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
+
+
 def _number(text: str, token: str, where: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise PathSpecError(f"{where}: {token!r} is not a number") from None
+    if not _NUMBER.fullmatch(text):
+        raise PathSpecError(f"{where}: {token!r} is not a number (use ASCII digits, e.g. 1.5 or 2e-1)")
+    value = float(text)
     if not math.isfinite(value):
         raise PathSpecError(f"{where}: {token!r} is not a finite number")
     return value
@@ -430,6 +436,7 @@ def path_from_segments(
     _check_sampling(speed, fps, height)
     if not segments:
         raise ValueError("segments is empty; give at least one segment")
+    check_segments_size(segments, speed, fps)
     p = np.asarray(start, dtype=np.float64).reshape(2)
     h = float(heading)
     pieces, ends, speeds, length = [], [], [], 0.0
@@ -493,6 +500,7 @@ def bezier_path(
         )
     _check_finite("bezier control point", ctrl)
     _check_sampling(speed, fps, height)
+    check_synthesis_size(polygon_length(ctrl), speed, fps)
     return _resample_uniform(_trace_bezier(ctrl), speed, fps, height)
 
 
@@ -517,6 +525,7 @@ def polyline_path(
         raise ValueError(f"corner_radius (m) must be >= 0, got {corner_radius}")
     _check_distinct(pts)
     _check_sampling(speed, fps, height)
+    check_synthesis_size(polygon_length(pts), speed, fps)
     return _resample_uniform(_trace_polyline(pts, float(corner_radius))[0], speed, fps, height)
 
 
