@@ -63,6 +63,7 @@ import optimistix as optx
 from jaxtyping import Array, Float, Int
 
 from ._sensitivity import residual_gram, simulate_blocked
+from ._sequential import lapack_map
 from ._statespace import StateSpace, simulate
 
 _HIGHEST = jax.lax.Precision.HIGHEST
@@ -198,7 +199,7 @@ def _free_response_x0(model, U, Y, mask):
         rhs = ((Yk - Fk) * mk[:, None]).reshape(-1)
         return jnp.linalg.lstsq(Phi, rhs)[0]
 
-    return jax.vmap(one)(Y, forced, mask)
+    return lapack_map(one, Y, forced, mask)  # a batched lstsq can deadlock XLA's CPU pool
 
 
 class _Solution(eqx.Module):

@@ -95,6 +95,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from ._sequential import lapack_map
 from ._stability_sqp import finite_or_zero, restore, sqp
 
 
@@ -134,7 +135,8 @@ class StableLstsqResult(eqx.Module):
     @property
     def relative_increase(self) -> Float[Array, ""]:
         """(residual^2 - residual_ls^2) / residual_ls^2: the price of the bound."""
-        return (self.residual**2 - self.residual_ls**2) / self.residual_ls**2
+        # as a ratio first: the squares overflow for data of scale above ~1e154
+        return (self.residual / self.residual_ls) ** 2 - 1.0
 
 
 def _mm(a, b):
@@ -323,6 +325,12 @@ def _stable_lstsq_jit(X, Y, max_radius, solver="sqp"):
     n = X.shape[1]
     dtype = X.dtype
     eye = jnp.eye(n, dtype=dtype)
+    # Work on X / s, Y / s with s a power of two near the data's largest entry: A is
+    # unchanged (X A ~ Y is homogeneous), the division is exact, and the squared residuals
+    # below neither overflow (data of scale 1e200) nor underflow (1e-200).
+    s = jnp.maximum(jnp.max(jnp.abs(X)), jnp.max(jnp.abs(Y)))
+    s = jnp.where(s > 0, jnp.ldexp(jnp.ones((), dtype), jnp.frexp(s)[1]), 1.0)
+    X, Y = X / s, Y / s
 
     # ||X A - Y||^2 = ||R A - Z||^2 + c0 with X = Q R (reduced QR), Z = Q^T Y: all later
     # work is on n x n matrices, independent of N.
@@ -400,7 +408,7 @@ def _stable_lstsq_jit(X, Y, max_radius, solver="sqp"):
             ok = jnp.all(jnp.isfinite(A)) & jnp.all(jnp.isfinite(P)) & _certify(A, P, r)
             return jnp.where(ok, sqres(jnp.where(jnp.isfinite(A), A, 0.0)), jnp.inf)
 
-        best = jnp.argmin(jax.vmap(score)(cands, Ps))
+        best = jnp.argmin(lapack_map(score, cands, Ps))
         return cands[best], Ps[best], jnp.asarray(it, jnp.int32)
 
     def keep_ls(_):
@@ -418,8 +426,8 @@ def _stable_lstsq_jit(X, Y, max_radius, solver="sqp"):
     return StableLstsqResult(
         A=A,
         P=P,
-        residual=jnp.sqrt(sqres(A)),
-        residual_ls=jnp.sqrt(res_ls2),
+        residual=s * jnp.sqrt(sqres(A)),
+        residual_ls=s * jnp.sqrt(res_ls2),
         was_stable=was_stable,
         certified=_certify(A, P, r),
         iterations=jnp.asarray(it, jnp.int32),
@@ -437,10 +445,10 @@ def stable_lstsq(
     See the module docstring for the method. If the unconstrained least-squares A
     already has spectral radius below ``max_radius`` it is returned unchanged, with
     the Stein-equation certificate. Jit-compiled (``max_radius`` is traced, ``solver``
-    static) and vmappable; not differentiable (see the module docstring). On CPU, a
-    vmapped call can deadlock XLA's thread pool (two batched LAPACK kernels waiting on
-    each other, a jaxlib bug seen with jax 0.10.2 on 2 cores); set
-    ``XLA_FLAGS=--xla_cpu_multi_thread_eigen=false`` before JAX starts to avoid it.
+    static) and vmappable; not differentiable (see the module docstring). Under
+    ``jax.vmap`` on the CPU the problems are solved one after another (``lax.map``):
+    batched LAPACK kernels can deadlock XLA's CPU thread pool in jaxlib 0.10.2, so none
+    are batched here. Data of any scale (1e-200 .. 1e200) are solved at unit scale.
 
     Arguments:
         X: (N, n), e.g. Gamma_down = Gamma[:-p] (method.md eq. 10).
@@ -478,7 +486,34 @@ def stable_lstsq(
             raise ValueError(f"stable_lstsq: {name} contains NaN or inf; clean the data first")
     if solver not in ("sqp", "fista", "jaxopt"):
         raise ValueError(f"stable_lstsq: solver must be 'sqp', 'fista' or 'jaxopt', got {solver!r}")
+    if any(isinstance(M, jax.core.Tracer) for M in (X, Y, max_radius)):
+        return _SEQUENTIAL_UNDER_VMAP[solver](X, Y, max_radius)  # perhaps under vmap
     return _stable_lstsq_jit(X, Y, max_radius, solver)
+
+
+def _sequential_under_vmap(solver: str):
+    """`_stable_lstsq_jit` whose batching rule is a sequential ``lax.map`` (on the CPU).
+
+    Vmapping the solver itself would batch its eigen-, QR and singular-value
+    decompositions, and XLA's CPU runtime can deadlock on two batched LAPACK kernels
+    (``_sequential.py``). Under ``jax.vmap`` this runs the problems one after another
+    instead, each with unbatched kernels, so a vmapped ``stable_lstsq`` needs no XLA flag.
+    """
+
+    @jax.custom_batching.custom_vmap
+    def solve(X, Y, max_radius):
+        return _stable_lstsq_jit(X, Y, max_radius, solver)
+
+    @solve.def_vmap
+    def _batched(axis_size, in_batched, X, Y, max_radius):
+        args = [a if b else jnp.broadcast_to(a, (axis_size,) + jnp.shape(a)) for a, b in zip((X, Y, max_radius), in_batched)]
+        out = lapack_map(solve, *args)
+        return out, jax.tree.map(lambda _: True, out)
+
+    return solve
+
+
+_SEQUENTIAL_UNDER_VMAP = {name: _sequential_under_vmap(name) for name in ("sqp", "fista", "jaxopt")}
 
 
 def _float64(M):

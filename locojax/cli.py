@@ -245,6 +245,40 @@ def _jsonable(value):
     return value
 
 
+def _undefined(value, key="") -> list[str]:
+    """Keys of ``value`` (nested dicts and lists) holding NaN or inf."""
+    if isinstance(value, dict):
+        return [k for name, v in value.items() for k in _undefined(v, f"{key}.{name}" if key else str(name))]
+    if isinstance(value, (list, tuple)):
+        return [k for i, v in enumerate(value) for k in _undefined(v, f"{key}[{i}]")]
+    if isinstance(value, float) and not math.isfinite(value):
+        return [key]
+    return []
+
+
+def _check_metrics(result: dict) -> None:
+    """Refuse to report NaN metrics as a success (exit 0): name them instead."""
+    bad = [k for k in _undefined(_to_float(result)) if not k.startswith("spectral_radius")]
+    if bad:
+        raise ValueError(
+            f"evaluation gave undefined (NaN or infinite) metrics: {', '.join(bad[:6])}"
+            + (f" and {len(bad) - 6} more" if len(bad) > 6 else "")
+            + "; the trials or the model carry no usable motion (a model identified from motionless trials?)"
+        )
+
+
+def _to_float(value):
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {k: _to_float(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_to_float(v) for v in value]
+    if hasattr(value, "tolist"):
+        return _to_float(np.asarray(value).tolist())
+    return value
+
+
 def _print_metrics(result: dict) -> None:
     for key, value in result.items():
         if isinstance(value, dict):
@@ -436,6 +470,7 @@ def evaluate(model_path, files, asf, fps, as_json):
     motions = load_trials(files, asf, fps=fps)
     model = _load_model(model_path)
     result = evaluate_model(model, motions)
+    _check_metrics(result)
     if as_json:
         click.echo(json.dumps(_jsonable(result)))
     else:

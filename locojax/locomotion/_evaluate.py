@@ -10,7 +10,7 @@ import numpy as np
 from .. import chains as _chains
 from .. import rotations as _rot
 from ..io import Motion
-from ._identify import FRAME_TIME_RTOL, check_layout, trial_signals
+from ._identify import FRAME_TIME_RTOL, check_layout, check_motion, trial_signals
 from ._model import LocomotionModel
 from ._preset import CHAIN_NAMES
 from ._synthesis import drive, walk
@@ -50,6 +50,7 @@ def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: 
     rows = []
     for k, motion in enumerate(motions):
         check_layout(model.spec, motion.skeleton, f"evaluate: trial {k}")
+        check_motion(motion, f"evaluate: trial {k}")  # a frozen trial has no variance to explain
         if not math.isclose(motion.frame_time, model.frame_time, rel_tol=FRAME_TIME_RTOL):
             raise ValueError(
                 f"evaluate: trial {k} has frame time {motion.frame_time:.6g} s but the model was identified at "

@@ -24,6 +24,7 @@ from ._features import (
     ps_input,
     ps_target,
 )
+from ._limits import check_frame_count
 from ._model import LocomotionModel
 from ._gait import path_speed_turn
 from ._paths import heading_from_path, split_path
@@ -210,6 +211,7 @@ def _to_motion(model, full, pelvis_R, outs, fps) -> Motion:
     dst = model.fps if fps is None else float(fps)
     if not dst > 0:
         raise ValueError(f"fps must be positive, got {fps}")
+    check_frame_count(full.shape[0] / model.fps * dst, f"{full.shape[0]} frames resampled from {model.fps:g} to {dst:g} fps")
     full, pelvis_v = _resample(full, model.fps, dst), _resample(pelvis_v, model.fps, dst)
     outs = [_resample(o, model.fps, dst) for o in outs]
     data = _chains.ChainData(
