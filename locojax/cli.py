@@ -433,6 +433,8 @@ def identify(files, asf, preset, refine, fps, max_order, out):
 def synthesize(model_path, spec, speed, fps, out, gif):
     """Synthesise a walk along a path and write it as BVH.
 
+    At most 72,000 frames (10 minutes at 120 fps; frames = path length / speed x fps).
+
     Example: locojax synthesize --path "line 3; arc 1.5 90; line 2" --out walk.bvh --gif walk.gif
     """
     from .locomotion import parse_path_spec

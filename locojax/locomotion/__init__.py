@@ -12,6 +12,8 @@ from ._metrics import distances_to_path as distances_to_path
 from ._metrics import foot_contacts as foot_contacts
 from ._metrics import foot_skate as foot_skate
 from ._metrics import path_error as path_error
+from ._limits import MAX_SYNTHESIS_FRAMES as MAX_SYNTHESIS_FRAMES
+from ._limits import check_synthesis_size as check_synthesis_size
 from ._paths import DEFAULT_CUTOFF_HZ as DEFAULT_CUTOFF_HZ
 from ._paths import Arc as Arc
 from ._paths import Bezier as Bezier

@@ -34,14 +34,14 @@ def check_synthesis_size(length_m: float, speed: float, fps: float) -> None:
     if it needs more than `MAX_SYNTHESIS_FRAMES` frames (length / speed x fps) or is
     longer than `MAX_PATH_LENGTH_M`. Raises ``ValueError`` naming the numbers."""
     length_m, speed, fps = float(length_m), float(speed), float(fps)
+    if speed > 0 and fps > 0:
+        check_frame_count(
+            length_m / speed * fps, f"path of {length_m:.4g} m at {speed:.3g} m/s and {fps:g} fps"
+        )
     if not length_m <= MAX_PATH_LENGTH_M:
         raise ValueError(
             f"path of {length_m:.4g} m is longer than the limit of {MAX_PATH_LENGTH_M:g} m "
             "(MAX_PATH_LENGTH_M); shorten the path"
-        )
-    if speed > 0 and fps > 0:
-        check_frame_count(
-            length_m / speed * fps, f"path of {length_m:.4g} m at {speed:.3g} m/s and {fps:g} fps"
         )
 
 

@@ -431,7 +431,9 @@ def path_from_segments(
     Returns a ``(time, 3)`` float64 numpy array of ``[x, height, z]`` samples, one per
     ``1 / fps`` seconds, walked at ``speed`` m/s, or at a segment's own ``speed`` where it
     has one (changes ramped over up to `SPEED_RAMP_M`), starting exactly at ``start``.
-    The last sample lies within one step of the end of the curve.
+    The last sample lies within one step of the end of the curve. Raises ``ValueError``
+    before tracing anything if the path needs more than ``MAX_SYNTHESIS_FRAMES`` frames
+    (length / speed x fps per segment, `check_synthesis_size`).
     """
     _check_sampling(speed, fps, height)
     if not segments:
