@@ -10,8 +10,9 @@ def warn_constant_outputs(ys, what: str = "po_moesp") -> list[int]:
 
     A constant offset is no dynamic response, yet subspace identification explains it as
     one: it takes a state (a pole at 1) of the chosen order, and the other channels get a
-    worse fit (measured: Markov-parameter error 4.9 % on the other channels, against
-    2e-15 without the offset). Subtracting each channel's mean removes it. Returns the
+    worse fit (a random 4-state, 1-input, 2-output system, 2000 samples, order 4, horizon
+    10: relative Markov-parameter error of the two real channels 2e-15 alone, 1.6 % with
+    a third channel constant at 3). Subtracting each channel's mean removes it. Returns the
     offending channel indices (empty if none). ``ys``: a list of (time, outputs) arrays.
     """
     ys = [np.asarray(y, np.float64) for y in ys]

@@ -195,7 +195,7 @@ def _check_data(path, header: dict, data: bytes) -> None:
     actual = hashlib.sha256(data).hexdigest()
     if actual != expected:
         raise ValueError(
-            f"{os.fspath(path)}: the model file is corrupt: its array data ({len(data)} bytes) do not match "
+            f"{os.fspath(path)}: the model file is corrupt or truncated: its array data ({len(data)} bytes) do not match "
             f"the checksum in its header (sha256 {actual[:12]}... instead of {str(expected)[:12]}...); "
             "the file changed after it was saved: restore a copy or identify the model again"
         )
