@@ -309,7 +309,6 @@ def _model_height_speed(model, speed: float | None) -> tuple[float, float]:
 def _synthesize_to_files(model, spec: str, speed, fps: float, out: str, gif: str | None) -> dict:
     from .io import write_bvh
     from .locomotion import parse_path_spec, path_from_segments
-
     from .locomotion._limits import check_segments_size
 
     segments = parse_path_spec(spec)

@@ -346,7 +346,7 @@ def test_model_checksum_refuses_a_flipped_bit(tmp_path):
     model.save(path)
     raw = bytearray(path.read_bytes())
     header = json.loads(raw[raw.index(b"\n") + 1 : _data_offset(raw) - 1])
-    assert header["format_version"] == 2 and len(header["data_sha256"]) == 64
+    assert header["format_version"] == 3 and len(header["data_sha256"]) == 64
     loco.LocomotionModel.load(path)  # intact: loads
     for where in (0.1, 0.5, 0.99):
         bad = bytearray(raw)
@@ -359,7 +359,8 @@ def test_model_checksum_refuses_a_flipped_bit(tmp_path):
     assert result.exit_code == 1 and "checksum" in _one_error_line(result)
 
 
-def test_format_1_files_still_load(tmp_path):
+def test_files_without_checksum_still_load(tmp_path):
+    """Format 2 (the gait generator's layout, before the checksum) loads unchecked."""
     model = loco.load_pretrained()
     path = tmp_path / "m.model"
     model.save(path)
@@ -367,7 +368,7 @@ def test_format_1_files_still_load(tmp_path):
     start = raw.index(b"\n") + 1
     header = json.loads(raw[start : _data_offset(raw) - 1])
     del header["data_sha256"]
-    header["format_version"] = 1
+    header["format_version"] = 2
     old = raw[:start] + json.dumps(header).encode() + b"\n" + raw[_data_offset(raw) :]
     (tmp_path / "old.model").write_bytes(old)
     back = loco.LocomotionModel.load(tmp_path / "old.model")
