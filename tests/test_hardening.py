@@ -4,6 +4,7 @@ numerically extreme solver input, odd characters, and the XLA CPU deadlock."""
 import json
 import os
 import pathlib
+import re
 import signal
 import subprocess
 import sys
@@ -269,8 +270,18 @@ def test_one_trial_error_names_model_frames_and_option(tmp_path, cmu_dir):
     assert result.exit_code == 1
     errors = [ln for ln in result.stderr.splitlines() if ln.startswith("locojax: error: ")]
     assert len(errors) == 1 and "Traceback" not in result.output
-    assert "S4" in errors[0] and "316" in errors[0] and "--max-order" in errors[0]
+    assert re.search(r"(PS|S[1-5]) \(order \d+", errors[0]) and "have 316" in errors[0]
     assert list(tmp_path.iterdir()) == []
+    # the option the message names makes it work (each try may name a wider model next)
+    for _ in range(3):
+        order = re.search(r"--max-order (\d+)", errors[0]).group(1)
+        result = _run(["identify", str(d / "07_01.amc"), "--asf", str(d / "07.asf"), "--max-order", order,
+                       "--out", str(tmp_path / "m.model")])
+        errors = [ln for ln in result.stderr.splitlines() if ln.startswith("locojax: error: ")]
+        if result.exit_code == 0:
+            break
+    assert result.exit_code == 0, result.output
+    assert loco.LocomotionModel.load(tmp_path / "m.model").is_stable()
 
 
 def test_short_trial_is_refused_with_its_frames(cmu_dir):
