@@ -384,7 +384,7 @@ def cli():
                    "(default: off; about 3x slower, +1.7 points held-out VAF on subject 07).")
 @click.option("--fps", type=float, default=120.0, show_default=True, help="Frame rate of AMC trials (AMC files carry none).")
 @click.option("--max-order", type=click.IntRange(min=1), default=None, metavar="N",
-              help="Cap the order of every model (PS, S1..S5, oscillation) at N, for few or short "
+              help="Cap the order of every model (PS, S1..S5) at N, for few or short "
                    "trials (default: the preset's orders; horizons are lowered to fit the data anyway).")
 @click.option("--out", "out", required=True, metavar="MODEL", help="Where to save the identified model.")
 def identify(files, asf, preset, refine, fps, max_order, out):

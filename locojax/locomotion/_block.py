@@ -75,7 +75,7 @@ def fit_block(us, ys, order, horizon, *, stable, max_radius, name="block") -> tu
     """Multi-experiment PO-MOESP on normalised data; returns the block and per-trial x0.
 
     ``horizon`` is lowered where the trials are too few for it (`block_horizon`); ``name``
-    (PS, S1..S5, oscillation) labels its messages."""
+    (PS, S1..S5) labels its messages."""
     horizon = block_horizon([len(y) for y in ys], order, horizon, us[0].shape[1] + ys[0].shape[1], name)
     cat_u = np.concatenate(us)
     u_mean = cat_u.mean(0) if cat_u.shape[1] else np.zeros(0)
