@@ -63,7 +63,7 @@ non-finite or uncertified result is simply not picked). Measured by
 reach SOC's residuals (+0.019 % / +0.096 % median, +0.345 % / +12.9 % max on the "easy"
 and "hard" families); over four runs "sqp" took 2.0-3.5 ms per problem, "fista" 7-16 ms,
 "jaxopt" 52-84 ms and a numpy SOC 43-96 ms: "sqp" is 13-38x faster than SOC.
-Cost of large problems: each step is O(n^3). At n = 60 with 4 eigenvalues of A_ls
+Cost of large problems: each step is O(n^3). At n = 60 with 9 eigenvalues of A_ls
 outside the bound SQP converges (0.5 s warm); with 33 outside (X 200 x 60,
 rho(A_ls) = 1.5) SQP stalls on colliding eigenvalues and the fallback runs its 1000
 steps, 3.0-4.7 s warm (13 s with compilation), on a 2-core CPU.
