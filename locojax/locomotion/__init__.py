@@ -8,9 +8,12 @@ angles turn left (see `locojax.locomotion._paths`).
 from ._metrics import DEFAULT_HEIGHT_THRESHOLD as DEFAULT_HEIGHT_THRESHOLD
 from ._metrics import DEFAULT_SPEED_THRESHOLD as DEFAULT_SPEED_THRESHOLD
 from ._metrics import FootContacts as FootContacts
+from ._metrics import GaitStatistics as GaitStatistics
+from ._metrics import cadence_over_time as cadence_over_time
 from ._metrics import distances_to_path as distances_to_path
 from ._metrics import foot_contacts as foot_contacts
 from ._metrics import foot_skate as foot_skate
+from ._metrics import gait_statistics as gait_statistics
 from ._metrics import path_error as path_error
 from ._paths import DEFAULT_CUTOFF_HZ as DEFAULT_CUTOFF_HZ
 from ._paths import Arc as Arc

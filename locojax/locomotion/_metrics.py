@@ -1,9 +1,11 @@
-"""Motion quality measures the paper does not report: foot skating and path following.
+"""Motion quality measures the paper does not report: foot skating, path following and gait
+figures (cadence, stride, bob, sway, lean into turns).
 
-Both run on the host in numpy (they are evaluation, not part of any model). Units: metres
+All run on the host in numpy (they are evaluation, not part of any model). Units: metres
 and seconds; the world is y up with the ground plane (x, z), as in `locojax.locomotion`.
 """
 
+import dataclasses
 import re
 from typing import NamedTuple
 
@@ -188,3 +190,265 @@ def path_error(
     if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
         raise ValueError("root_positions and path must be finite")
     return float(np.mean(distances_to_path(p, q)))
+
+
+# ----------------------------------------------------------------------------- gait figures
+
+#: Toe joints looked up by name, left then right: ASF (``ltoes``), CMU BVH conversions
+#: (``LeftToeBase``), DAZ-style (``lToe``) and others.
+TOE_NAMES = (("ltoes", "rtoes"), ("LeftToeBase", "RightToeBase"), ("lToe", "rToe"), ("LeftToe", "RightToe"))
+#: Lower-neck joints looked up by name (ASF ``lowerneck``, CMU BVH ``Neck``, ...).
+NECK_NAMES = ("lowerneck", "Neck", "neck", "Neck1")
+#: Stride-frequency band searched for the cadence (Hz): about 48-192 steps/min.
+STRIDE_BAND_HZ = (0.4, 1.6)
+#: Turn rate (rad/s) above which a frame counts as turning for the lean into turns.
+TURN_RATE = 0.3
+#: GMD skating ratio thresholds: toe height (m) and horizontal toe speed (m/s).
+GMD_HEIGHT = 0.05
+GMD_SPEED = 0.5
+_FFT_LENGTH = 1 << 16  # zero-padded spectrum: 120 fps / 65536 = 0.002 Hz bins (0.2 steps/min)
+_MIN_TURN_FRAMES = 10  # fewer turning frames than this: no lean is reported
+
+
+@dataclasses.dataclass(frozen=True)
+class GaitStatistics:
+    """Gait figures of one walk, measured from joint positions (see `gait_statistics`).
+
+    Attributes (SI units):
+        frames, seconds: length of the walk.
+        speed: median horizontal speed of the main path (m/s).
+        cadence: steps per minute (two steps per stride).
+        stride_frequency: strides per second (Hz), ``cadence / 120``.
+        stride_length: ``speed / stride_frequency`` (m per stride, two steps).
+        bob: standard deviation of the root height (m).
+        sway: standard deviation of the root's lateral offset from the main path (m).
+        lean_left_turns, lean_right_turns: mean lean (deg, positive = into the turn) over
+            the frames turning left / right faster than ``TURN_RATE``; ``None`` when fewer
+            than 11 frames turn that way, or when the skeleton has no lower neck.
+        lean_into_turns: the same over all turning frames, both directions together.
+        foot_skate: the project's measure, `foot_skate` (2.5 cm, 0.3 m/s; ankle and toe).
+        skate_strict: the GMD rule at 2.5 cm and 0.3 m/s (toes only).
+        skate_gmd: the GMD skating ratio (toes, 5 cm, 0.5 m/s).
+    """
+
+    frames: int
+    seconds: float
+    speed: float
+    cadence: float
+    stride_frequency: float
+    stride_length: float
+    bob: float
+    sway: float
+    lean_left_turns: float | None
+    lean_right_turns: float | None
+    lean_into_turns: float | None
+    foot_skate: float
+    skate_strict: float
+    skate_gmd: float
+
+    def to_dict(self) -> dict:
+        """The figures as a plain dict (JSON-ready: ``None`` where there is no turn)."""
+        return dataclasses.asdict(self)
+
+
+def _box_lowpass(x: np.ndarray, fps: float, seconds: float = 1.0) -> np.ndarray:
+    """Moving average over ``round(seconds * fps)`` frames, ends padded with the edge values.
+
+    The same 1 s box filter as the reference checker; a 1 s box removes a stride at
+    exactly 1 Hz and attenuates 0.8-1.2 Hz strides to 10-20 % (sinc), so what is left is
+    the intended path plus a little of the zig-zag."""
+    k = max(1, int(round(seconds * fps)))
+    kernel = np.ones(k) / k
+    padded = np.pad(x, ((k, k), (0, 0)), mode="edge")
+    return np.stack([np.convolve(padded[:, i], kernel, "same") for i in range(x.shape[1])], 1)[k:-k]
+
+
+def _find_pair(names, candidates, what):
+    for pair in candidates:
+        if all(n in names for n in pair):
+            return tuple(names.index(n) for n in pair)
+    raise ValueError(f"no {what} joints found (looked for {candidates}); pass toes=(left, right) joint names")
+
+
+def _skating_ratio(toes: np.ndarray, fps: float, height: float, speed: float) -> float:
+    """Frames in which either toe skates / all frame steps, the GMD rule.
+
+    ``toes`` is ``(time, 2, 3)`` in metres. Ground = the 5th percentile of both toes'
+    heights. Over each step t -> t+1: a toe is in contact when it is below ``height``
+    in both frames, and skates when in contact and its horizontal speed (forward
+    difference) exceeds ``speed`` both in that step and in the 5-step centred mean
+    (zero beyond the ends, as ``np.convolve(..., "same")``)."""
+    y = toes[..., 1] - np.percentile(toes[..., 1], 5)
+    vel = np.linalg.norm(np.diff(toes[..., [0, 2]], axis=0), axis=-1) * fps  # (T-1, 2)
+    contact = (y[:-1] < height) & (y[1:] < height)
+    kernel = np.ones(5) / 5
+    mean = np.stack([np.convolve(vel[:, j], kernel, mode="same") for j in range(2)], 1)
+    skate = contact & (vel > speed) & (mean > speed)
+    return float(skate.any(axis=1).mean())
+
+
+def _walk_frame(root_xz: np.ndarray, main_xz: np.ndarray | None, fps: float):
+    """Main path, its unit direction and speed (m/s), per frame."""
+    main = _box_lowpass(root_xz, fps) if main_xz is None else main_xz
+    d = np.gradient(main, axis=0)
+    speed = np.linalg.norm(d, axis=1) * fps
+    direction = d / (np.linalg.norm(d, axis=1, keepdims=True) + 1e-12)
+    return main, direction, speed
+
+
+def _toe_lead(pos, toes, direction):
+    """Left toe minus right toe along the walking direction (m), mean removed."""
+    li, ri = toes
+    lead = np.sum((pos[:, li, [0, 2]] - pos[:, ri, [0, 2]]) * direction, axis=1)
+    return lead - lead.mean()
+
+
+def _stride_frequency(lead: np.ndarray, fps: float) -> float:
+    """Dominant frequency (Hz) in ``STRIDE_BAND_HZ`` of the Hann-windowed toe lead."""
+    spec = np.abs(np.fft.rfft(lead * np.hanning(len(lead)), _FFT_LENGTH))
+    f = np.fft.rfftfreq(_FFT_LENGTH, 1.0 / fps)
+    band = (f > STRIDE_BAND_HZ[0]) & (f < STRIDE_BAND_HZ[1])
+    return float(f[band][np.argmax(spec[band])])
+
+
+def _lean(pos, neck, direction, fps):
+    """Lean (deg) toward the turn centre over left-, right- and all turning frames."""
+    root = pos[:, 0]
+    rate = np.gradient(np.unwrap(np.arctan2(direction[:, 0], direction[:, 1]))) * fps  # rad/s, > 0 left
+    toward_left = np.stack([direction[:, 1], -direction[:, 0]], 1)  # horizontal, toward a left turn's centre
+    up = pos[:, neck, [0, 2]] - root[:, [0, 2]]
+    tilt = np.sum(up * toward_left, axis=1) / (pos[:, neck, 1] - root[:, 1])  # tan of the lateral tilt
+
+    def mean_lean(mask, sign):
+        if mask.sum() <= _MIN_TURN_FRAMES:
+            return None
+        return float(np.degrees(np.arctan(np.mean(tilt[mask] * sign[mask]))))
+
+    left, right = rate > TURN_RATE, rate < -TURN_RATE
+    ones = np.ones_like(rate)
+    return mean_lean(left, ones), mean_lean(right, -ones), mean_lean(left | right, np.sign(rate))
+
+
+def _positions_m(motion) -> np.ndarray:
+    return np.asarray(motion.positions(), dtype=np.float64) * float(motion.skeleton.metres_per_unit)
+
+
+def _check_main_path(main_path, n):
+    if main_path is None:
+        return None
+    q = np.asarray(main_path, dtype=np.float64)
+    if q.ndim != 2 or q.shape != (n, 3):
+        raise ValueError(f"main_path must be a ({n}, 3) array of the walk's main path in metres, got {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise ValueError("main_path contains NaN or inf")
+    return q[:, [0, 2]]
+
+
+def gait_statistics(motion, main_path=None, *, toes=None) -> GaitStatistics:
+    """Gait figures of a walk from its joint positions: speed, cadence, stride, bob, sway,
+    lean into turns and foot skate.
+
+    Positions are ``motion.positions()`` times ``motion.skeleton.metres_per_unit`` (m);
+    y is up, the ground is (x, z); ``fps = 1 / motion.frame_time``. The *root* is joint 0,
+    the toes are ``toes=(left, right)`` (default: the first pair of `TOE_NAMES` present),
+    the lower neck the first of `NECK_NAMES` present.
+
+    - **main path** ``m_t`` (x, z): ``main_path`` (``(time, 3)`` m, e.g. the artificial
+      path a synthesised walk follows) if given, else the root's horizontal path averaged
+      over a centred 1 s box (ends padded with the edge values). Direction
+      ``d_t = m'_t / |m'_t|`` (central differences); speed ``|m'_t| fps``.
+    - **speed** (m/s): median over frames of the main path's speed.
+    - **cadence** (steps/min): ``120 f``, with ``f`` (Hz) the frequency of the largest
+      peak in 0.4-1.6 Hz of the amplitude spectrum of the toe lead
+      ``s_t = (toe_L - toe_R) . d_t`` (mean removed, Hann window, zero-padded to 65536
+      samples). One stride (two steps) is one period of ``s``.
+    - **stride length** (m): speed / ``f``.
+    - **bob** (m): standard deviation of the root height.
+    - **sway** (m): standard deviation of ``(root_t - m_t) . n_t`` with
+      ``n_t = (-d_z, d_x)`` the lateral direction.
+    - **lean into turns** (deg): turn rate ``dpsi/dt`` of the heading
+      ``psi = atan2(d_x, d_z)`` (positive = left); per frame the tangent of the lateral
+      tilt of root -> lower neck toward the turn centre, ``(neck - root)_xz . c_t /
+      (neck - root)_y`` with ``c_t = (d_z, -d_x)`` the direction to a left turn's
+      centre; the lean is ``atan`` of its mean (sign flipped for right turns) over the
+      frames turning faster than 0.3 rad/s. Reported for left turns, right turns and
+      both together; ``None`` (not NaN) when 10 or fewer frames turn that way, e.g. on
+      a straight walk, or when the skeleton has no lower neck.
+    - **foot_skate**: the project's measure, `foot_skate` (ankle and toe within 2.5 cm
+      of their ground, fastest joint above 0.3 m/s).
+    - **skate_gmd**: the GMD skating ratio: over each frame step, a toe skates when it is
+      below 5 cm (above the 5th percentile of both toes' heights) in both frames and its
+      horizontal speed exceeds 0.5 m/s in that step and in a centred 5-step mean; the
+      ratio is the fraction of steps in which either toe skates. **skate_strict** is the
+      same rule at 2.5 cm and 0.3 m/s.
+
+    The definitions are those of the numpy reference checker the tests compare with.
+    For a windowed measure (e.g. cadence in the first and last 10 s) see
+    `cadence_over_time`, or measure ``motion.select_frames(...)``.
+    """
+    pos = _positions_m(motion)
+    n = pos.shape[0]
+    if n < 8:
+        raise ValueError(f"motion has {n} frames; gait statistics need at least 8")
+    fps = 1.0 / float(motion.frame_time)
+    names = tuple(motion.skeleton.names)
+    toe_idx = _find_pair(names, TOE_NAMES if toes is None else (tuple(toes),), "toe")
+    root = pos[:, 0]
+    main, direction, speed_t = _walk_frame(root[:, [0, 2]], _check_main_path(main_path, n), fps)
+    f_stride = _stride_frequency(_toe_lead(pos, toe_idx, direction), fps)
+    lateral = np.stack([-direction[:, 1], direction[:, 0]], 1)
+    sway = np.sum((root[:, [0, 2]] - main) * lateral, axis=1)
+    neck = next((names.index(k) for k in NECK_NAMES if k in names), None)
+    lean = (None, None, None) if neck is None else _lean(pos, neck, direction, fps)
+    feet = pos[:, list(toe_idx), :]
+    speed = float(np.median(speed_t))
+    return GaitStatistics(
+        frames=n,
+        seconds=n / fps,
+        speed=speed,
+        cadence=120.0 * f_stride,
+        stride_frequency=f_stride,
+        stride_length=speed / f_stride,
+        bob=float(root[:, 1].std()),
+        sway=float(sway.std()),
+        lean_left_turns=lean[0],
+        lean_right_turns=lean[1],
+        lean_into_turns=lean[2],
+        foot_skate=float(foot_skate(motion)),
+        skate_strict=_skating_ratio(feet, fps, DEFAULT_HEIGHT_THRESHOLD, DEFAULT_SPEED_THRESHOLD),
+        skate_gmd=_skating_ratio(feet, fps, GMD_HEIGHT, GMD_SPEED),
+    )
+
+
+def cadence_over_time(
+    motion, window: float = 10.0, step: float | None = None, main_path=None, *, toes=None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cadence (steps/min) in sliding windows of ``window`` seconds, every ``step`` s
+    (default: ``window``, i.e. back to back).
+
+    The toe lead ``s_t`` and the main path are computed once over the whole walk, as in
+    `gait_statistics`; each window's cadence is then the dominant 0.4-1.6 Hz frequency of
+    ``s`` over that window (mean removed, Hann window), times 120. A window as long as
+    the walk gives `gait_statistics`'s cadence. Returns ``(start_seconds, cadence)``;
+    the last window ends at or before the end of the walk. For the first and last 10 s
+    of a walk: ``cadence_over_time(m, 10.0, step=m.n_frames * m.frame_time - 10.0)``.
+    """
+    pos = _positions_m(motion)
+    n = pos.shape[0]
+    fps = 1.0 / float(motion.frame_time)
+    names = tuple(motion.skeleton.names)
+    if not window > 0:
+        raise ValueError(f"window must be a positive number of seconds, got {window}")
+    step = window if step is None else step
+    if not step > 0:
+        raise ValueError(f"step must be a positive number of seconds, got {step}")
+    w = int(round(window * fps))
+    if w < 8 or w > n:
+        raise ValueError(f"window {window} s is {w} frames; the walk has {n} (need 8 <= window frames <= frames)")
+    toe_idx = _find_pair(names, TOE_NAMES if toes is None else (tuple(toes),), "toe")
+    _, direction, _ = _walk_frame(pos[:, 0, [0, 2]], _check_main_path(main_path, n), fps)
+    li, ri = toe_idx
+    lead = np.sum((pos[:, li, [0, 2]] - pos[:, ri, [0, 2]]) * direction, axis=1)
+    starts = np.arange(0, n - w + 1, max(1, int(round(step * fps))))
+    cad = [120.0 * _stride_frequency(lead[s : s + w] - lead[s : s + w].mean(), fps) for s in starts]
+    return starts / fps, np.asarray(cad)

@@ -1,0 +1,281 @@
+"""Gait figures: analytic stick walks with known answers, and recorded CMU trials
+against the independent numpy checker ../shared/tools/walkcheck.py (own BVH reader and
+forward kinematics)."""
+
+import importlib.util
+import json
+import math
+import os
+import pathlib
+
+import numpy as np
+import pytest
+
+from locojax import io
+from locojax.locomotion import GaitStatistics, cadence_over_time, foot_skate, gait_statistics
+
+FPS = 120.0
+NAMES = ("root", "ltoes", "rtoes", "lowerneck")
+ROOT_HEIGHT = 0.9
+NECK_HEIGHT = 0.5
+
+
+def _stick(pos_m, fps=FPS, metres_per_unit=1.0, names=NAMES):
+    """A Motion whose world joint positions are ``pos_m`` (time, joints, 3) in metres:
+    every joint hangs off the root with identity rotations and per-frame offsets."""
+    n, j, _ = pos_m.shape
+    pos = np.asarray(pos_m, np.float64) / metres_per_unit
+    channels = (("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation"),) + ((),) * (j - 1)
+    skel = io.Skeleton(
+        names=names,
+        parents=(-1,) + (0,) * (j - 1),
+        offsets=pos[0] - np.concatenate([[np.zeros(3)], np.repeat(pos[:1, 0], j - 1, axis=0)]),
+        channels=channels,
+        end_sites={},
+        metres_per_unit=metres_per_unit,
+    )
+    tr = pos.copy()
+    tr[:, 1:] -= pos[:, :1]
+    rot = np.broadcast_to(np.eye(3), (n, j, 3, 3)).copy()
+    return io.Motion(skel, 1.0 / fps, rot, tr)
+
+
+def _straight_walk(seconds=20.0, speed=1.2, f_stride=0.9, bob=0.02, sway=0.015, fps=FPS, f_of_t=None):
+    """Root along +z at ``speed``, vertical bob at 2 f and lateral sway at f (amplitudes
+    ``bob``, ``sway``: std = amplitude / sqrt 2); toes lead each other by
+    +-0.35 sin(stride phase); the neck is straight above the root."""
+    t = np.arange(int(round(seconds * fps))) / fps
+    phase = 2 * np.pi * (np.cumsum(f_of_t(t)) / fps if f_of_t is not None else f_stride * t)
+    pos = np.zeros((len(t), 4, 3))
+    pos[:, 0] = np.stack([sway * np.sin(phase), ROOT_HEIGHT + bob * np.cos(2 * phase), speed * t], 1)
+    for k, sgn in ((1, 1.0), (2, -1.0)):
+        pos[:, k, 0] = sgn * 0.1
+        pos[:, k, 1] = 0.02 + 0.05 * np.maximum(0.0, sgn * np.sin(phase))
+        pos[:, k, 2] = speed * t + sgn * 0.35 * np.sin(phase)
+    pos[:, 3] = pos[:, 0] + [0.0, NECK_HEIGHT, 0.0]
+    line = np.stack([np.zeros_like(t), np.full_like(t, ROOT_HEIGHT), speed * t], 1)
+    return pos, line
+
+
+def _circle_walk(seconds=12.0, radius=2.0, speed=1.2, lean_deg=3.0, left=True, fps=FPS):
+    """Root on a circle, starting at the origin heading +z, turning left (centre at
+    +x) or right (mirrored); the neck tilts ``lean_deg`` toward the centre."""
+    t = np.arange(int(round(seconds * fps))) / fps
+    w = speed / radius
+    s = 1.0 if left else -1.0
+    x, z = s * radius * (1 - np.cos(w * t)), radius * np.sin(w * t)
+    centre_dir = np.stack([s * np.cos(w * t), -np.sin(w * t)], 1)  # unit, root -> centre
+    heading = np.stack([s * np.sin(w * t), np.cos(w * t)], 1)
+    side = np.stack([heading[:, 1], -heading[:, 0]], 1)  # right of the heading
+    phase = 2 * np.pi * 0.9 * t
+    pos = np.zeros((len(t), 4, 3))
+    pos[:, 0] = np.stack([x, np.full_like(t, ROOT_HEIGHT), z], 1)
+    for k, sgn in ((1, -1.0), (2, 1.0)):
+        lead = 0.35 * np.sin(phase) * (1 if k == 1 else -1)
+        pos[:, k, [0, 2]] = pos[:, 0, [0, 2]] + sgn * 0.1 * side + lead[:, None] * heading
+        pos[:, k, 1] = 0.02
+    a = np.radians(lean_deg)
+    pos[:, 3, [0, 2]] = pos[:, 0, [0, 2]] + NECK_HEIGHT * np.sin(a) * centre_dir
+    pos[:, 3, 1] = ROOT_HEIGHT + NECK_HEIGHT * np.cos(a)
+    return pos, pos[:, 0].copy()
+
+
+# ------------------------------------------------------------------ analytic cases
+
+
+@pytest.mark.parametrize("f_stride", [0.8, 0.9, 1.1])
+def test_straight_stick_walk_known_figures(f_stride):
+    pos, line = _straight_walk(f_stride=f_stride)
+    g = gait_statistics(_stick(pos), main_path=line)
+    assert isinstance(g, GaitStatistics)
+    # a pure sinusoid's Hann peak falls within half a 0.0018 Hz bin: 0.11 steps/min
+    assert g.cadence == pytest.approx(120 * f_stride, abs=0.15)
+    assert g.stride_frequency == pytest.approx(f_stride, abs=0.0015)
+    assert g.speed == pytest.approx(1.2, rel=1e-9)
+    assert g.stride_length == pytest.approx(1.2 / f_stride, rel=2e-3)
+    assert g.bob == pytest.approx(0.02 / math.sqrt(2), rel=1e-3)
+    assert g.sway == pytest.approx(0.015 / math.sqrt(2), rel=1e-3)
+    assert g.lean_left_turns is None and g.lean_right_turns is None and g.lean_into_turns is None
+    assert g.seconds == pytest.approx(20.0) and g.frames == 2400
+
+
+def test_sway_about_the_lowpassed_path():
+    # A 1 s box filter averages a 1 Hz sway to exactly zero (away from the padded ends),
+    # so without a main path the sway is still the amplitude / sqrt 2.
+    pos, _ = _straight_walk(seconds=40.0, f_stride=1.0)
+    g = gait_statistics(_stick(pos))
+    assert g.sway == pytest.approx(0.015 / math.sqrt(2), rel=0.02)
+    assert g.cadence == pytest.approx(120.0, abs=0.15)
+    assert g.speed == pytest.approx(1.2, rel=1e-6)
+
+
+def test_units_and_frame_rate_do_not_change_the_figures():
+    pos, line = _straight_walk(seconds=20.0)
+    ref = gait_statistics(_stick(pos), main_path=line)
+    cm = gait_statistics(_stick(pos, metres_per_unit=0.01), main_path=line)
+    for k in ("cadence", "speed", "bob", "sway", "stride_length"):
+        assert getattr(cm, k) == pytest.approx(getattr(ref, k), rel=1e-9)
+    pos60, line60 = _straight_walk(seconds=20.0, fps=60.0)
+    slow = gait_statistics(_stick(pos60, fps=60.0), main_path=line60)
+    for k in ("cadence", "speed", "bob", "sway"):
+        assert getattr(slow, k) == pytest.approx(getattr(ref, k), rel=3e-3)
+
+
+@pytest.mark.parametrize("left", [True, False])
+@pytest.mark.parametrize("given_path", [True, False])
+def test_lean_into_a_circular_turn(left, given_path):
+    pos, circle = _circle_walk(lean_deg=3.0, left=left)
+    g = gait_statistics(_stick(pos), main_path=circle if given_path else None)
+    into, other = (g.lean_left_turns, g.lean_right_turns) if left else (g.lean_right_turns, g.lean_left_turns)
+    # the low-passed circle has the same direction away from its padded ends
+    tol = 1e-6 if given_path else 0.1  # one-sided differences at the two ends
+    assert into == pytest.approx(3.0, abs=tol)
+    assert g.lean_into_turns == pytest.approx(3.0, abs=tol)
+    assert other is None
+    # a 1 s mean of uniform circular motion (0.6 rad/s) is a circle sin(0.3)/0.3 as large
+    speed = 1.2 if given_path else 1.2 * math.sin(0.3) / 0.3
+    assert g.speed == pytest.approx(speed, rel=1e-5 if given_path else 1e-3)
+
+
+def test_leaning_out_of_a_turn_is_negative():
+    pos, circle = _circle_walk(lean_deg=-2.0)
+    assert gait_statistics(_stick(pos), main_path=circle).lean_left_turns == pytest.approx(-2.0, abs=1e-6)
+
+
+def _sliding_toe(speed, n=240, lift=0.0):
+    """Both toes on the ground (the root walks on); the left toe slides at ``speed``
+    m/s over the second half, ``lift`` m above the ground."""
+    pos, _ = _straight_walk(seconds=n / FPS)
+    t = np.arange(n) / FPS
+    half = t >= t[n // 2]
+    for k in (1, 2):
+        pos[:, k] = [0.1 if k == 1 else -0.1, 0.02, 0.3]
+    pos[:, 1, 2] += np.where(half, speed * (t - t[n // 2]), 0.0)
+    pos[:, 1, 1] += np.where(half, lift, 0.0)
+    return pos
+
+
+@pytest.mark.parametrize(
+    ("speed", "lift", "gmd", "strict"),
+    [(1.0, 0.0, 0.5, 0.5), (0.4, 0.0, 0.0, 0.5), (0.1, 0.0, 0.0, 0.0), (1.0, 0.04, 0.5, 0.0), (1.0, 0.08, 0.0, 0.0)],
+)
+def test_skating_ratio_thresholds(speed, lift, gmd, strict):
+    g = gait_statistics(_stick(_sliding_toe(speed, lift=lift)))
+    # the 5-step mean rises over 2-3 steps at the onset of sliding
+    assert g.skate_gmd == pytest.approx(gmd, abs=4 / 240)
+    assert g.skate_strict == pytest.approx(strict, abs=4 / 240)
+
+
+def test_foot_skate_is_the_project_measure():
+    m = _stick(_sliding_toe(1.0))
+    assert gait_statistics(m).foot_skate == foot_skate(m)
+
+
+def test_cadence_over_time_sees_a_change_of_cadence():
+    # stride frequency 0.8 Hz for 15 s, then 1.0 Hz for 15 s
+    pos, _ = _straight_walk(seconds=30.0, f_of_t=lambda t: np.where(t < 15.0, 0.8, 1.0))
+    m = _stick(pos)
+    starts, cad = cadence_over_time(m, 10.0, step=20.0)
+    np.testing.assert_allclose(starts, [0.0, 20.0])
+    np.testing.assert_allclose(cad, [96.0, 120.0], atol=0.6)
+    whole_start, whole = cadence_over_time(m, 30.0)
+    assert whole_start.tolist() == [0.0] and whole[0] == pytest.approx(gait_statistics(m).cadence, rel=1e-12)
+    # a windowed walk measured on its own gives the same cadence
+    first = gait_statistics(m.select_frames(slice(0, 1200))).cadence
+    assert first == pytest.approx(96.0, abs=0.6)
+
+
+def test_to_dict_is_json_ready():
+    pos, line = _straight_walk(seconds=5.0)
+    d = gait_statistics(_stick(pos), main_path=line).to_dict()
+    back = json.loads(json.dumps(d))
+    assert back["lean_into_turns"] is None and back["cadence"] == pytest.approx(108.0, abs=0.5)
+    assert set(back) >= {"speed", "cadence", "stride_length", "bob", "sway", "foot_skate", "skate_gmd"}
+
+
+def test_bad_input():
+    pos, line = _straight_walk(seconds=5.0)
+    m = _stick(pos)
+    with pytest.raises(ValueError, match="main_path"):
+        gait_statistics(m, main_path=line[:-1])
+    with pytest.raises(ValueError, match="toe"):
+        gait_statistics(_stick(pos, names=("root", "lfoot", "rfoot", "lowerneck")))
+    # naming the toes explicitly works
+    g = gait_statistics(_stick(pos, names=("root", "lfoot", "rfoot", "lowerneck")), toes=("lfoot", "rfoot"))
+    assert g.cadence == pytest.approx(108.0, abs=0.5)
+    with pytest.raises(ValueError, match="window"):
+        cadence_over_time(m, 100.0)
+    with pytest.raises(ValueError, match="frames"):
+        gait_statistics(m.select_frames(slice(0, 4)))
+
+
+def test_no_neck_means_no_lean():
+    pos, circle = _circle_walk()
+    g = gait_statistics(_stick(pos, names=("root", "ltoes", "rtoes", "head")), main_path=circle)
+    assert g.lean_left_turns is None and g.lean_into_turns is None
+
+
+# ------------------------------------------------------- recorded trials vs walkcheck
+
+
+@pytest.fixture(scope="module")
+def walkcheck(cmu_dir):
+    path = pathlib.Path(os.environ.get("LOCOJAX_WALKCHECK", cmu_dir.parent.parent / "tools" / "walkcheck.py"))
+    if not path.is_file():
+        msg = f"reference checker {path} not found: set LOCOJAX_WALKCHECK"
+        if os.environ.get("CI") == "true":
+            pytest.fail(msg + " (CI=true: it must be present)")
+        pytest.skip(msg)
+    spec = importlib.util.spec_from_file_location("walkcheck", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_KEYS = ("frames", "speed", "cadence", "stride_length", "bob", "sway", "skate_strict", "skate_gmd")
+
+
+def _agree(ref: dict, g: GaitStatistics, rel: float, skate_abs: float = 0.0):
+    for k in _KEYS:
+        tol = dict(abs=skate_abs) if k.startswith("skate") else dict(rel=rel)
+        assert getattr(g, k) == pytest.approx(ref[k], **tol), k
+    for k in ("lean_left_turns", "lean_right_turns"):
+        mine = getattr(g, k)
+        if math.isnan(ref.get(k, math.nan)):
+            assert mine is None, k
+        else:
+            assert mine == pytest.approx(ref[k], abs=max(rel, 1e-9) * 100), k
+
+
+@pytest.mark.parametrize("name", ["07_01", "35_01", "131_01", "16_15_motionbuilder"])
+def test_recorded_bvh_matches_walkcheck(cmu_dir, walkcheck, name):
+    f = cmu_dir / "bvh" / f"{name}.bvh"
+    _agree(walkcheck.measure(str(f)), gait_statistics(io.read_bvh(f)), rel=1e-9)
+
+
+def test_walkcheck_reference_figures(cmu_dir):
+    # The figures the tools README quotes for 07_01.bvh (2 significant digits there).
+    g = gait_statistics(io.read_bvh(cmu_dir / "bvh" / "07_01.bvh"))
+    assert g.cadence == pytest.approx(111, abs=0.5) and g.speed == pytest.approx(1.36, abs=0.005)
+    assert g.bob == pytest.approx(0.024, abs=0.0005) and g.sway == pytest.approx(0.012, abs=0.0005)
+    assert g.skate_strict == pytest.approx(0.028, abs=0.0005) and g.skate_gmd == pytest.approx(0.076, abs=0.0005)
+
+
+@pytest.mark.parametrize(
+    ("subject", "trial"), [("07", "07_01"), ("16", "16_17"), ("16", "16_19"), ("16", "16_21"), ("16", "16_27")]
+)
+def test_recorded_amc_matches_walkcheck(cmu_dir, walkcheck, tmp_path, subject, trial):
+    # walkcheck reads BVH only: the AMC trial goes through write_bvh (9 decimals).
+    motion = io.read_amc(cmu_dir / subject / f"{trial}.amc", cmu_dir / subject / f"{subject}.asf")
+    bvh = tmp_path / f"{trial}.bvh"
+    io.write_bvh(bvh, motion, precision=9)
+    g = gait_statistics(motion)
+    _agree(walkcheck.measure(str(bvh)), g, rel=1e-6, skate_abs=1.5 / motion.n_frames)
+
+
+def test_recorded_turns_lean_inward(cmu_dir):
+    # 16_17 turns left, 16_19 right, through 90 degrees at ~0.85 m/s.
+    asf = cmu_dir / "16" / "16.asf"
+    left = gait_statistics(io.read_amc(cmu_dir / "16" / "16_17.amc", asf))
+    right = gait_statistics(io.read_amc(cmu_dir / "16" / "16_19.amc", asf))
+    assert 0.5 < left.lean_left_turns < 8 and 0.5 < right.lean_right_turns < 8
