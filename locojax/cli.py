@@ -217,9 +217,40 @@ def _jsonable(value):
     return value
 
 
+# Rows of the synthesis table: (key in evaluate's "synthesis" dict, label, unit, scale).
+_SYNTHESIS_ROWS = (
+    ("speed", "speed", "m/s", 1.0),
+    ("cadence", "cadence", "steps/min", 1.0),
+    ("stride_length", "stride length", "m", 1.0),
+    ("bob", "pelvis bob (std)", "mm", 1000.0),
+    ("sway", "lateral sway (std)", "mm", 1000.0),
+    ("lean_into_turns", "lean into turns", "deg", 1.0),
+    ("foot_skate", "foot skate (project)", "%", 100.0),
+    ("skate_gmd", "foot skate (GMD ratio)", "%", 100.0),
+)
+
+
+def _print_synthesis(gait: dict) -> None:
+    """Evaluate's synthesis figures as a table: synthesised on the main path vs recorded."""
+    click.echo("  synthesis on each trial's main path (artificial path), mean over trials:")
+    click.echo(f"    {'measure':24s} {'unit':>9s} {'synthesised':>12s} {'recorded':>10s}")
+    for key, label, unit, scale in _SYNTHESIS_ROWS:
+        if key not in gait:
+            continue
+        cells = [gait.get(k) for k in (key, key + "_recorded")]
+        text = ["n/a" if v is None else f"{v * scale:.3g}" for v in cells]
+        click.echo(f"    {label:24s} {unit:>9s} {text[0]:>12s} {text[1]:>10s}")
+
+
 def _print_metrics(result: dict) -> None:
     for key, value in result.items():
-        if isinstance(value, dict):
+        if key == "synthesis" and isinstance(value, dict):
+            _print_synthesis(value)
+        elif key == "trials" and isinstance(value, list):
+            # per-trial synthesis figures are in --json; the table above is their mean
+            trimmed = [{k: v for k, v in row.items() if k != "synthesis"} for row in value]
+            click.echo(f"  {key}: {_fmt(trimmed)}")
+        elif isinstance(value, dict):
             inner = ", ".join(f"{k} {_fmt(v)}" for k, v in value.items())
             click.echo(f"  {key}: {inner}")
         else:
@@ -393,7 +424,10 @@ def evaluate(model_path, files, asf, fps, as_json):
     initial states come from the first 0.5 s and errors are counted on the rest.
     Reports mean_vaf (%, mean over chains and trials), chains (VAF per chain S1..S5),
     stable (all chain models have spectral radius < 1), foot_skate (fraction of frames
-    in which a planted foot slides) and path_error (mean root distance from the path, m).
+    in which a planted foot slides) and path_error (mean root distance from the path, m),
+    then a table of what the model does walking each trial's main path as an artificial
+    path beside the recording: speed, cadence, stride length, pelvis bob and sway, lean
+    into turns, foot skate (project measure and GMD ratio); see locojax.locomotion.evaluate.
     """
     evaluate_model = loco.evaluate
     motions = load_trials(files, asf, fps=fps)

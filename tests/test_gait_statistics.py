@@ -279,3 +279,22 @@ def test_recorded_turns_lean_inward(cmu_dir):
     left = gait_statistics(io.read_amc(cmu_dir / "16" / "16_17.amc", asf))
     right = gait_statistics(io.read_amc(cmu_dir / "16" / "16_19.amc", asf))
     assert 0.5 < left.lean_left_turns < 8 and 0.5 < right.lean_right_turns < 8
+
+
+def test_evaluate_reports_synthesis_beside_the_recording(cmu_dir):
+    from locojax.locomotion import evaluate, load_pretrained, synthesize
+    from locojax.locomotion._evaluate import SYNTHESIS_GAIT_KEYS
+    from locojax.locomotion._identify import trial_signals
+
+    model = load_pretrained()
+    trial = io.read_amc(cmu_dir / "16" / "16_17.amc", cmu_dir / "16" / "16.asf")
+    res = evaluate(model, [trial])
+    row = res["trials"][0]["synthesis"]
+    assert set(row) == {k + s for k in SYNTHESIS_GAIT_KEYS for s in ("", "_recorded")}
+    rec = gait_statistics(trial)
+    art = gait_statistics(synthesize(model, trial_signals(trial, model.spec).main))
+    for k in SYNTHESIS_GAIT_KEYS:
+        assert row[k + "_recorded"] == getattr(rec, k)
+        assert row[k] == pytest.approx(getattr(art, k), rel=1e-6, abs=1e-9)
+    assert res["synthesis"] == row  # one trial: the mean is that trial
+    assert row["lean_into_turns_recorded"] > 0.5  # a 90-degree left turn, leaning in

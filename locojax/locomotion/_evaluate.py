@@ -27,6 +27,34 @@ def _drive_recorded_jit(model, main, full, n_fit, recorded):
     return drive(model, main, full, model.fps, n_fit, recorded)
 
 
+#: Gait figures `evaluate` reports for synthesis on each trial's main path (keys of
+#: `GaitStatistics`), each beside the recording's.
+SYNTHESIS_GAIT_KEYS = ("speed", "cadence", "stride_length", "bob", "sway", "lean_into_turns", "foot_skate", "skate_gmd")
+
+
+def synthesis_gait(synthesised: Motion, recorded: Motion) -> dict:
+    """Gait figures of a synthesised walk beside the recording's, both measured with
+    `gait_statistics` on all their frames: ``{key: value, key + "_recorded": value}``
+    for each of `SYNTHESIS_GAIT_KEYS` (``lean_into_turns`` is ``None`` without a turn)."""
+    from ._metrics import gait_statistics
+
+    mine, theirs = gait_statistics(synthesised).to_dict(), gait_statistics(recorded).to_dict()
+    out = {}
+    for key in SYNTHESIS_GAIT_KEYS:
+        out[key] = mine[key]
+        out[key + "_recorded"] = theirs[key]
+    return out
+
+
+def _mean_gait(rows: list[dict]) -> dict:
+    """Mean over trials of each figure, over the trials that have it (``None`` if none)."""
+    out = {}
+    for key in rows[0]:
+        values = [r[key] for r in rows if r[key] is not None]
+        out[key] = float(np.mean(values)) if values else None
+    return out
+
+
 def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: float = 0.5) -> dict:
     """Drive the model with each trial's real pelvis path and compare with the recording.
 
@@ -42,6 +70,21 @@ def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: 
     root and the driving path when the model walks the trial's main path (eq. 19) as an
     artificial path, i.e. the size of the generated zig-zag plus any drift (driven by the
     real path the root *is* that path, so the distance would be zero by construction).
+
+    ``synthesis`` (per trial, and averaged over trials in the top-level entry) is what
+    the model does when it walks the trial's main path as an artificial path (the same
+    walk as ``path_error``), measured with `gait_statistics` beside the recording
+    measured the same way (``*_recorded``; all frames of both): ``speed`` (m/s, median
+    of the 1 s low-passed root path), ``cadence`` (steps/min, dominant 0.4-1.6 Hz
+    frequency of the toes' separation along the walking direction, times 120),
+    ``stride_length`` (m, speed / stride frequency), ``bob`` (m, std of the root
+    height), ``sway`` (m, std of the root's lateral offset from the low-passed path),
+    ``lean_into_turns`` (deg, root -> lower neck tilt toward the turn centre over frames
+    turning faster than 0.3 rad/s; ``None`` on a trial without such a turn, and averaged
+    over the trials that have one), ``foot_skate`` (the project's measure, as above) and
+    ``skate_gmd`` (the GMD skating ratio: a toe below 5 cm in two adjacent frames whose
+    horizontal speed exceeds 0.5 m/s in that step and over a 5-step mean; frames where
+    either toe skates / all frames).
     """
     from ._metrics import foot_skate, path_error
 
@@ -82,6 +125,7 @@ def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: 
                 "foot_skate": float(foot_skate(synth.select_frames(slice(n_fit, None)))),
                 "foot_skate_recorded": float(foot_skate(motion.select_frames(slice(n_fit, None)))),
                 "path_error": float(path_error(art.root_positions * art.skeleton.metres_per_unit, t.main)),
+                "synthesis": synthesis_gait(art, motion),
             }
         )
     return {
@@ -92,6 +136,7 @@ def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: 
         "foot_skate": float(np.mean([r["foot_skate"] for r in rows])),
         "foot_skate_recorded": float(np.mean([r["foot_skate_recorded"] for r in rows])),
         "path_error": float(np.mean([r["path_error"] for r in rows])),
+        "synthesis": _mean_gait([r["synthesis"] for r in rows]),
         "trials": rows,
         "preset": model.preset.name,
     }
