@@ -1,0 +1,282 @@
+"""Gait on artificial paths: does a synthesised walk step like the recordings?
+
+Synthesises, with one model (``--model PATH``, default ``load_pretrained()``):
+
+- straight lines at 0.8, 1.2 and 1.6 m/s, 60 s each (``--seconds``);
+- the S-curve ``line 2; arc 2 120; line 2; arc 2 -120; line 2`` at 1.2 m/s;
+
+through the public API (``path_from_spec`` at the model's frame rate and pelvis height,
+``synthesize``) and measures each walk with ``locojax.locomotion.gait_statistics``:
+cadence over the first and the last 10 s (``cadence_over_time``) and over the whole
+walk, stride length, pelvis bob and sway, lean into turns, foot skate (the project's
+measure and the GMD skating ratio) before and after foot-plant clean-up (when
+``synthesize`` takes ``cleanup=``; "n/a" otherwise).
+
+The recordings are measured the same way: every subject-16 and subject-07 trial
+(AMC), the cadence-speed relation cadence = a v^b fitted on them (least squares in
+log-log), and at each benchmark speed the straight recorded walks within 0.2 m/s of it.
+
+``--loo``: leave-one-out over the fifteen subject-16 trials, for each preset of
+``--presets``: identify on fourteen (``identify_locomotion``), ``evaluate`` on the
+held-out one (VAF per chain with the real pelvis path driving; gait figures of the
+model walking the trial's main path as an artificial path, beside the recording's).
+
+    python benchmarks/gait.py [--model PATH] [--data DIR] [--seconds 60] [--loo] [--presets heading paper]
+
+Figures: cadence steps/min, speed m/s, stride m, bob and sway mm (std), lean deg
+(positive = into the turn), skate % of frames. Definitions: ``gait_statistics``.
+
+The data used in this project was obtained from mocap.cs.cmu.edu. The database was
+created with funding from NSF EIA-0196217.
+"""
+
+import argparse
+import inspect
+import os
+import pathlib
+import platform
+import subprocess
+import sys
+import time
+
+import equinox
+import jax
+import numpy as np
+
+import locojax
+from locojax import io
+from locojax._datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir
+from locojax.locomotion import (
+    DEFAULT_PRESET,
+    LocomotionModel,
+    cadence_over_time,
+    evaluate,
+    gait_statistics,
+    identify_locomotion,
+    load_pretrained,
+    path_from_spec,
+    synthesize,
+)
+
+SPEEDS = (0.8, 1.2, 1.6)
+S_CURVE = "line 2; arc 2 120; line 2; arc 2 -120; line 2"
+S_CURVE_SPEED = 1.2
+WINDOW_S = 10.0
+NEAR_SPEED = 0.2  # recorded straight walks within this of a benchmark speed (m/s) are its reference
+
+# Subject 16's trials by kind, as listed in the data README (../shared/data/cmu/README.md).
+SUBJECT_16 = {
+    "16_15": "straight", "16_16": "straight", "16_31": "straight", "16_47": "straight",
+    "16_21": "straight", "16_33": "straight (stops)",
+    "16_11": "veer left", "16_32": "veer left", "16_13": "veer right", "16_23": "veer left", "16_26": "veer right",
+    "16_17": "turn left", "16_19": "turn right", "16_27": "turn left", "16_30": "turn right",
+}
+SUBJECT_07 = ("07_01", "07_02", "07_03", "07_06", "07_07", "07_08")
+
+
+def header(model_desc: str) -> None:
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                             cwd=pathlib.Path(__file__).parent, check=False).stdout.strip()
+    except OSError:
+        rev = ""
+    mem = ""
+    try:
+        kb = int(next(ln for ln in open("/proc/meminfo") if ln.startswith("MemTotal")).split()[1])
+        mem = f", {kb / 2**20:.0f} GiB"
+    except (OSError, StopIteration, ValueError):
+        pass
+    print(f"# gait benchmark, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
+    print(f"# machine: {platform.machine()}, {os.cpu_count()} cores{mem}, {platform.system()} {platform.release()}")
+    print(f"# python {platform.python_version()}, locojax {locojax.__version__} ({rev or 'no git'}), "
+          f"jax {jax.__version__}, equinox {equinox.__version__}, numpy {np.__version__}, devices {jax.devices()}")
+    print(f"# model: {model_desc}")
+    print(f"# {CMU_ACKNOWLEDGEMENT}")
+
+
+def _f(v, scale=1.0, digits=1):
+    return "n/a" if v is None else f"{v * scale:.{digits}f}"
+
+
+# ---------------------------------------------------------------- recordings
+
+
+def load_recordings(data: pathlib.Path):
+    """name -> (kind, Motion) for every subject-16 and subject-07 trial present."""
+    out = {}
+    for subject, names, kinds in (("16", SUBJECT_16, SUBJECT_16), ("07", SUBJECT_07, None)):
+        asf = data / subject / f"{subject}.asf"
+        for name in names:
+            amc = data / subject / f"{name}.amc"
+            if asf.is_file() and amc.is_file():
+                out[name] = (kinds[name] if kinds else "straight", io.read_amc(amc, asf))
+    return out
+
+
+def recorded_table(recs: dict) -> dict:
+    print("\n## Recordings (AMC, all frames)\n")
+    print("| trial | kind | s | speed | cadence | stride | bob mm | sway mm | lean L | lean R | skate % | GMD % |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    stats = {}
+    for name, (kind, m) in recs.items():
+        g = gait_statistics(m)
+        stats[name] = (kind, g)
+        print(f"| {name} | {kind} | {g.seconds:.1f} | {g.speed:.2f} | {g.cadence:.1f} | {g.stride_length:.2f} | "
+              f"{g.bob * 1e3:.1f} | {g.sway * 1e3:.1f} | {_f(g.lean_left_turns)} | {_f(g.lean_right_turns)} | "
+              f"{g.foot_skate * 100:.1f} | {g.skate_gmd * 100:.1f} |")
+    return stats
+
+
+def fit_cadence(stats: dict) -> tuple[float, float]:
+    v = np.array([g.speed for _, g in stats.values()])
+    c = np.array([g.cadence for _, g in stats.values()])
+    b, log_a = np.polyfit(np.log(v), np.log(c), 1)
+    a = float(np.exp(log_a))
+    resid = np.log(c) - (log_a + b * np.log(v))
+    print(f"\nRecorded cadence-speed relation (subjects 16 and 07, {len(v)} trials, least squares in log-log): "
+          f"cadence = {a:.1f} v^{b:.3f} steps/min (v in m/s), i.e. stride length ~ v^{1 - b:.3f}; "
+          f"rms residual {100 * np.sqrt(np.mean(resid**2)):.1f} %.")
+    return a, float(b)
+
+
+def near(stats: dict, speed: float):
+    return [(n, g) for n, (k, g) in stats.items() if k.startswith("straight") and abs(g.speed - speed) <= NEAR_SPEED]
+
+
+def reference_at_speeds(stats: dict, a: float, b: float) -> None:
+    print(f"\n## Recordings near each benchmark speed (straight walks within {NEAR_SPEED} m/s)\n")
+    print("| speed | trials | cadence a v^b | cadence | stride | bob mm | sway mm | skate % | GMD % |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for v in SPEEDS:
+        rows = near(stats, v)
+        fit = a * v**b
+        if not rows:
+            print(f"| {v} | none | {fit:.1f} | n/a | n/a | n/a | n/a | n/a | n/a |")
+            continue
+        mean = {k: float(np.mean([getattr(g, k) for _, g in rows]))
+                for k in ("cadence", "stride_length", "bob", "sway", "foot_skate", "skate_gmd")}
+        print(f"| {v} | {' '.join(n for n, _ in rows)} | {fit:.1f} | {mean['cadence']:.1f} | "
+              f"{mean['stride_length']:.2f} | {mean['bob'] * 1e3:.1f} | {mean['sway'] * 1e3:.1f} | "
+              f"{mean['foot_skate'] * 100:.1f} | {mean['skate_gmd'] * 100:.1f} |")
+    turns = [(n, g) for n, (k, g) in stats.items() if k.startswith("turn")]
+    if turns:
+        lean = "; ".join(f"{n} {_f(g.lean_left_turns)} / {_f(g.lean_right_turns)}" for n, g in turns)
+        print(f"\nRecorded lean into turns (deg, left / right turning frames): {lean}")
+
+
+# ---------------------------------------------------------------- synthesis
+
+
+def first_last_cadence(m, window=WINDOW_S):
+    n = m.n_frames
+    w = int(round(window * m.frame_rate))
+    if n < w:
+        return None, None
+    _, cad = cadence_over_time(m, window, step=max(n - w, 1) / m.frame_rate)
+    return float(cad[0]), float(cad[-1])
+
+
+def synth_table(model, seconds: float, fit) -> None:
+    has_cleanup = "cleanup" in inspect.signature(synthesize).parameters
+    a, b = fit if fit else (None, None)
+    print(f"\n## Synthesis on artificial paths ({'clean-up on; skate before / after clean-up' if has_cleanup else 'synthesize has no cleanup= parameter: after clean-up n/a'})\n")
+    print("| walk | s | speed | cadence first 10 s | last 10 s | last/first % | whole | recorded a v^b | whole vs rec. % "
+          "| stride | bob mm | sway mm | lean L | lean R | skate % before | after | GMD % before | after | synth s (1st, warm) |")
+    print("|" + "---|" * 19)
+    walks = [(f"line {v} m/s", f"line {v * seconds:g}", v) for v in SPEEDS] + [("S-curve", S_CURVE, S_CURVE_SPEED)]
+    for label, spec, v in walks:
+        path = path_from_spec(spec, speed=v, fps=model.fps, height=float(model.pelvis_height))
+        t0 = time.perf_counter()
+        m = synthesize(model, path, cleanup=True) if has_cleanup else synthesize(model, path)
+        t1 = time.perf_counter()
+        m = synthesize(model, path, cleanup=True) if has_cleanup else synthesize(model, path)
+        t2 = time.perf_counter()
+        before = synthesize(model, path, cleanup=False) if has_cleanup else m
+        g, g0 = gait_statistics(m), gait_statistics(before)
+        c0, c1 = first_last_cadence(m)
+        steady = None if c0 is None else 100 * (c1 / c0 - 1)
+        rec = None if a is None else a * g.speed**b
+        diff = None if rec is None else 100 * (g.cadence / rec - 1)
+        after_skate = _f(g.foot_skate, 100) if has_cleanup else "n/a"
+        after_gmd = _f(g.skate_gmd, 100) if has_cleanup else "n/a"
+        print(f"| {label} | {g.seconds:.1f} | {g.speed:.2f} | {_f(c0)} | {_f(c1)} | {_f(steady)} | {g.cadence:.1f} | "
+              f"{_f(rec)} | {_f(diff)} | {g.stride_length:.2f} | {g.bob * 1e3:.1f} | {g.sway * 1e3:.1f} | "
+              f"{_f(g.lean_left_turns)} | {_f(g.lean_right_turns)} | {_f(g0.foot_skate, 100)} | {after_skate} | "
+              f"{_f(g0.skate_gmd, 100)} | {after_gmd} | {t1 - t0:.1f}, {t2 - t1:.2f} |")
+
+
+# ---------------------------------------------------------------- leave-one-out
+
+
+def loo(recs: dict, presets) -> None:
+    names = [n for n in SUBJECT_16 if n in recs]
+    motions = [recs[n][1] for n in names]
+    print(f"\n## Leave-one-out over subject 16 ({len(names)} trials; identify on the others, evaluate the held-out one)\n")
+    print("VAF: real pelvis path driving, initial states from the first 0.5 s. Gait: the model walking the "
+          "trial's main path as an artificial path (syn) beside the recording (rec).\n")
+    keys = ("cadence", "stride_length", "bob", "sway", "lean_into_turns", "foot_skate", "skate_gmd")
+    scales = (1.0, 1.0, 1e3, 1e3, 1.0, 100.0, 100.0)
+    digits = (1, 2, 1, 1, 1, 1, 1)
+    print("| preset | trial | kind | mean VAF | S1 | S2 | S3 | S4 | S5 | cadence syn/rec | stride | bob mm | sway mm "
+          "| lean | skate % | GMD % | identify s |")
+    print("|" + "---|" * 17)
+    for preset in presets:
+        rows = []
+        for k, name in enumerate(names):
+            train = [m for j, m in enumerate(motions) if j != k]
+            t0 = time.perf_counter()
+            model = identify_locomotion(train, preset=preset)
+            t_id = time.perf_counter() - t0
+            r = evaluate(model, [motions[k]])
+            rows.append((name, r))
+            syn = r["synthesis"]
+            gait = " | ".join(f"{_f(syn[q], s, d)}/{_f(syn[q + '_recorded'], s, d)}" for q, s, d in zip(keys, scales, digits))
+            print(f"| {preset} | {name} | {SUBJECT_16[name]} | {r['mean_vaf']:.1f} | "
+                  + " | ".join(f"{v:.1f}" for v in r["chains"].values()) + f" | {gait} | {t_id:.1f} |", flush=True)
+        for group in ("all", "straight", "veer", "turn"):
+            sel = [r for n, r in rows if group == "all" or SUBJECT_16[n].startswith(group)]
+            if not sel:
+                continue
+            chains = {c: np.mean([r["chains"][c] for r in sel]) for c in sel[0]["chains"]}
+            syn = {}
+            for q in sel[0]["synthesis"]:
+                vals = [r["synthesis"][q] for r in sel if r["synthesis"][q] is not None]
+                syn[q] = float(np.mean(vals)) if vals else None
+            gait = " | ".join(f"{_f(syn[q], s, d)}/{_f(syn[q + '_recorded'], s, d)}" for q, s, d in zip(keys, scales, digits))
+            print(f"| **{preset}** | **mean, {group}** | {len(sel)} | **{np.mean([r['mean_vaf'] for r in sel]):.1f}** | "
+                  + " | ".join(f"{v:.1f}" for v in chains.values()) + f" | {gait} | |", flush=True)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--model", default=None, help="model file (default: the pretrained model)")
+    ap.add_argument("--data", default=None, help="CMU data directory (default: $LOCOJAX_CMU_DATA or ../shared/data/cmu)")
+    ap.add_argument("--seconds", type=float, default=60.0, help="length of the straight walks (s)")
+    ap.add_argument("--loo", action="store_true", help="leave-one-out over subject 16")
+    ap.add_argument("--presets", nargs="+", default=[DEFAULT_PRESET], help="presets for --loo")
+    ap.add_argument("--no-synthesis", action="store_true", help="skip the artificial-path walks")
+    args = ap.parse_args(argv)
+
+    model = LocomotionModel.load(args.model) if args.model else load_pretrained()
+    desc = args.model or "load_pretrained()"
+    header(f"{desc}, preset {model.preset.name}, {model.fps:g} fps, pelvis height {float(model.pelvis_height):.3f} m")
+    data = cmu_data_dir(args.data)
+    fit = None
+    recs = {}
+    if data is None:
+        print("\nno CMU data found: recordings and --loo skipped")
+    else:
+        recs = load_recordings(data)
+        stats = recorded_table(recs)
+        fit = fit_cadence(stats)
+        reference_at_speeds(stats, *fit)
+    if not args.no_synthesis:
+        synth_table(model, args.seconds, fit)
+    if args.loo:
+        if not recs:
+            sys.exit("--loo needs the CMU subject-16 trials")
+        loo(recs, args.presets)
+
+
+if __name__ == "__main__":
+    main()
