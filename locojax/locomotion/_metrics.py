@@ -344,7 +344,9 @@ def _check_main_path(main_path, n):
     return q[:, [0, 2]]
 
 
-def gait_statistics(motion, main_path=None, *, toes=None) -> GaitStatistics:
+def gait_statistics(
+    motion, main_path: Float[np.ndarray, "time 3"] | None = None, *, toes: tuple[str, str] | None = None
+) -> GaitStatistics:
     """Gait figures of a walk from its joint positions: speed, cadence, stride, bob, sway,
     lean into turns and foot skate.
 
@@ -421,8 +423,13 @@ def gait_statistics(motion, main_path=None, *, toes=None) -> GaitStatistics:
 
 
 def cadence_over_time(
-    motion, window: float = 10.0, step: float | None = None, main_path=None, *, toes=None
-) -> tuple[np.ndarray, np.ndarray]:
+    motion,
+    window: float = 10.0,
+    step: float | None = None,
+    main_path: Float[np.ndarray, "time 3"] | None = None,
+    *,
+    toes: tuple[str, str] | None = None,
+) -> tuple[Float[np.ndarray, " nwindows"], Float[np.ndarray, " nwindows"]]:
     """Cadence (steps/min) in sliding windows of ``window`` seconds, every ``step`` s
     (default: ``window``, i.e. back to back).
 
