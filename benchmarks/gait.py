@@ -21,9 +21,15 @@ log-log), and at each benchmark speed the straight recorded walks within 0.2 m/s
 held-out one (VAF per chain with the real pelvis path driving; gait figures of the
 model walking the trial's main path as an artificial path, beside the recording's).
 
-    python benchmarks/gait.py [--model PATH] [--data DIR] [--seconds 60] [--loo] [--presets heading paper]
+    python benchmarks/gait.py [--model PATH] [--data DIR] [--seconds 60] [--reference 16 07] [--loo] [--presets heading paper]
 
-Figures: cadence steps/min, speed m/s, stride m, bob and sway mm (std), lean deg
+A goals table checks the targets for synthesis (cadence within 10 % of the recorded
+relation and steady within 3 %, bob and sway within 30 % of the straight recordings of
+the ``--reference`` subjects near that speed, foot skate at or below theirs, GMD ratio
+<= 10 %, lean 1-6 deg into both turns of the S-curve).
+
+Figures: cadence steps/min (starred: the toes' strongest oscillation in 0.2-3.2 Hz
+is outside the 0.4-1.6 Hz band, so no stride was found), speed m/s, stride m, bob and sway mm (std), lean deg
 (positive = into the turn), skate % of frames. Definitions: ``gait_statistics``.
 
 The data used in this project was obtained from mocap.cs.cmu.edu. The database was
@@ -98,6 +104,11 @@ def _f(v, scale=1.0, digits=1):
     return "n/a" if v is None else f"{v * scale:.{digits}f}"
 
 
+def _cad(g):
+    """Cadence, starred when the toes' strongest oscillation lies outside 0.4-1.6 Hz."""
+    return f"{g.cadence:.1f}" + ("" if g.stride_peak_in_band else "*")
+
+
 # ---------------------------------------------------------------- recordings
 
 
@@ -121,7 +132,7 @@ def recorded_table(recs: dict) -> dict:
     for name, (kind, m) in recs.items():
         g = gait_statistics(m)
         stats[name] = (kind, g)
-        print(f"| {name} | {kind} | {g.seconds:.1f} | {g.speed:.2f} | {g.cadence:.1f} | {g.stride_length:.2f} | "
+        print(f"| {name} | {kind} | {g.seconds:.1f} | {g.speed:.2f} | {_cad(g)} | {g.stride_length:.2f} | "
               f"{g.bob * 1e3:.1f} | {g.sway * 1e3:.1f} | {_f(g.lean_left_turns)} | {_f(g.lean_right_turns)} | "
               f"{g.foot_skate * 100:.1f} | {g.skate_gmd * 100:.1f} |")
     return stats
@@ -139,25 +150,37 @@ def fit_cadence(stats: dict) -> tuple[float, float]:
     return a, float(b)
 
 
-def near(stats: dict, speed: float):
-    return [(n, g) for n, (k, g) in stats.items() if k.startswith("straight") and abs(g.speed - speed) <= NEAR_SPEED]
+def near(stats: dict, speed: float, subjects=("16", "07")):
+    return [(n, g) for n, (k, g) in stats.items()
+            if n[:2] in subjects and k.startswith("straight") and abs(g.speed - speed) <= NEAR_SPEED]
+
+
+_REF_KEYS = ("cadence", "stride_length", "bob", "sway", "foot_skate", "skate_gmd")
+
+
+def reference(stats: dict, speed: float, subjects) -> dict | None:
+    """Mean figures of the straight recorded walks near ``speed`` (None if there are none)."""
+    rows = near(stats, speed, subjects)
+    if not rows:
+        return None
+    out = {k: float(np.mean([getattr(g, k) for _, g in rows])) for k in _REF_KEYS}
+    out["trials"] = " ".join(n for n, _ in rows)
+    return out
 
 
 def reference_at_speeds(stats: dict, a: float, b: float) -> None:
     print(f"\n## Recordings near each benchmark speed (straight walks within {NEAR_SPEED} m/s)\n")
-    print("| speed | trials | cadence a v^b | cadence | stride | bob mm | sway mm | skate % | GMD % |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| speed | subjects | trials | cadence a v^b | cadence | stride | bob mm | sway mm | skate % | GMD % |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for v in SPEEDS:
-        rows = near(stats, v)
-        fit = a * v**b
-        if not rows:
-            print(f"| {v} | none | {fit:.1f} | n/a | n/a | n/a | n/a | n/a | n/a |")
-            continue
-        mean = {k: float(np.mean([getattr(g, k) for _, g in rows]))
-                for k in ("cadence", "stride_length", "bob", "sway", "foot_skate", "skate_gmd")}
-        print(f"| {v} | {' '.join(n for n, _ in rows)} | {fit:.1f} | {mean['cadence']:.1f} | "
-              f"{mean['stride_length']:.2f} | {mean['bob'] * 1e3:.1f} | {mean['sway'] * 1e3:.1f} | "
-              f"{mean['foot_skate'] * 100:.1f} | {mean['skate_gmd'] * 100:.1f} |")
+        for subjects in (("16", "07"), ("16",), ("07",)):
+            r = reference(stats, v, subjects)
+            if r is None:
+                print(f"| {v} | {'+'.join(subjects)} | none | {a * v**b:.1f} | n/a | n/a | n/a | n/a | n/a | n/a |")
+                continue
+            print(f"| {v} | {'+'.join(subjects)} | {r['trials']} | {a * v**b:.1f} | {r['cadence']:.1f} | "
+                  f"{r['stride_length']:.2f} | {r['bob'] * 1e3:.1f} | {r['sway'] * 1e3:.1f} | "
+                  f"{r['foot_skate'] * 100:.1f} | {r['skate_gmd'] * 100:.1f} |")
     turns = [(n, g) for n, (k, g) in stats.items() if k.startswith("turn")]
     if turns:
         lean = "; ".join(f"{n} {_f(g.lean_left_turns)} / {_f(g.lean_right_turns)}" for n, g in turns)
@@ -176,7 +199,9 @@ def first_last_cadence(m, window=WINDOW_S):
     return float(cad[0]), float(cad[-1])
 
 
-def synth_table(model, seconds: float, fit) -> None:
+def synth_table(model, seconds: float, fit) -> list:
+    """Synthesise and measure the benchmark walks; returns (label, speed, stats, stats
+    before clean-up or None, first-10-s cadence, last-10-s cadence) per walk."""
     has_cleanup = "cleanup" in inspect.signature(synthesize).parameters
     a, b = fit if fit else (None, None)
     print(f"\n## Synthesis on artificial paths ({'clean-up on; skate before / after clean-up' if has_cleanup else 'synthesize has no cleanup= parameter: after clean-up n/a'})\n")
@@ -184,6 +209,7 @@ def synth_table(model, seconds: float, fit) -> None:
           "| stride | bob mm | sway mm | lean L | lean R | skate % before | after | GMD % before | after | synth s (1st, warm) |")
     print("|" + "---|" * 19)
     walks = [(f"line {v} m/s", f"line {v * seconds:g}", v) for v in SPEEDS] + [("S-curve", S_CURVE, S_CURVE_SPEED)]
+    results = []
     for label, spec, v in walks:
         path = path_from_spec(spec, speed=v, fps=model.fps, height=float(model.pelvis_height))
         t0 = time.perf_counter()
@@ -199,10 +225,49 @@ def synth_table(model, seconds: float, fit) -> None:
         diff = None if rec is None else 100 * (g.cadence / rec - 1)
         after_skate = _f(g.foot_skate, 100) if has_cleanup else "n/a"
         after_gmd = _f(g.skate_gmd, 100) if has_cleanup else "n/a"
-        print(f"| {label} | {g.seconds:.1f} | {g.speed:.2f} | {_f(c0)} | {_f(c1)} | {_f(steady)} | {g.cadence:.1f} | "
+        print(f"| {label} | {g.seconds:.1f} | {g.speed:.2f} | {_f(c0)} | {_f(c1)} | {_f(steady)} | {_cad(g)} | "
               f"{_f(rec)} | {_f(diff)} | {g.stride_length:.2f} | {g.bob * 1e3:.1f} | {g.sway * 1e3:.1f} | "
               f"{_f(g.lean_left_turns)} | {_f(g.lean_right_turns)} | {_f(g0.foot_skate, 100)} | {after_skate} | "
               f"{_f(g0.skate_gmd, 100)} | {after_gmd} | {t1 - t0:.1f}, {t2 - t1:.2f} |")
+        results.append((label, v, g, g0 if has_cleanup else None, c0, c1))
+    return results
+
+
+def goals_table(results, stats: dict, fit, subjects) -> None:
+    """The targets for synthesis on artificial paths, checked walk by walk."""
+    print(f"\n## Goals (recordings at a speed: straight walks of subject(s) {'+'.join(subjects)} within {NEAR_SPEED} m/s)\n")
+    print("| goal | walk | value | target | met |")
+    print("|---|---|---|---|---|")
+
+    def row(goal, label, value, target, ok):
+        print(f"| {goal} | {label} | {value} | {target} | {'n/a' if ok is None else ('yes' if ok else 'no')} |")
+
+    for label, v, g, g0, c0, c1 in results:
+        if not label.startswith("line"):
+            continue
+        ref = reference(stats, v, subjects) if stats else None
+        if fit:
+            rec = fit[0] * g.speed ** fit[1]
+            row("cadence within 10 % of recorded", label, f"{g.cadence:.1f}", f"{0.9 * rec:.1f}-{1.1 * rec:.1f}",
+                abs(g.cadence / rec - 1) <= 0.10)
+        if c0 is not None:
+            row("steady: last vs first 10 s within 3 %", label, f"{c0:.1f} -> {c1:.1f}", "+-3 %", abs(c1 / c0 - 1) <= 0.03)
+        for key, name in (("bob", "bob"), ("sway", "sway")):
+            if ref is None:
+                row(f"{name} within 30 % of recorded", label, f"{getattr(g, key) * 1e3:.1f} mm", "no recording", None)
+                continue
+            r = ref[key]
+            row(f"{name} within 30 % of recorded", label, f"{getattr(g, key) * 1e3:.1f} mm",
+                f"{0.7 * r * 1e3:.1f}-{1.3 * r * 1e3:.1f} mm", abs(getattr(g, key) / r - 1) <= 0.30)
+        after = "after clean-up" if g0 is not None else "no clean-up"
+        if ref is not None:
+            row(f"foot skate <= recorded ({after})", label, f"{g.foot_skate * 100:.1f} %",
+                f"<= {ref['foot_skate'] * 100:.1f} %", g.foot_skate <= ref["foot_skate"])
+        row(f"GMD ratio <= 10 % ({after})", label, f"{g.skate_gmd * 100:.1f} %", "<= 10 %", g.skate_gmd <= 0.10)
+    for label, v, g, g0, c0, c1 in results:
+        if label == "S-curve":
+            for side, lean in (("left", g.lean_left_turns), ("right", g.lean_right_turns)):
+                row(f"lean into the {side} turn", label, _f(lean), "1-6 deg", None if lean is None else 1 <= lean <= 6)
 
 
 # ---------------------------------------------------------------- leave-one-out
@@ -254,6 +319,8 @@ def main(argv=None):
     ap.add_argument("--seconds", type=float, default=60.0, help="length of the straight walks (s)")
     ap.add_argument("--loo", action="store_true", help="leave-one-out over subject 16")
     ap.add_argument("--presets", nargs="+", default=[DEFAULT_PRESET], help="presets for --loo")
+    ap.add_argument("--reference", nargs="+", default=["16", "07"], choices=["16", "07"],
+                    help="subjects whose straight walks are the bob / sway / skate reference in the goals table")
     ap.add_argument("--no-synthesis", action="store_true", help="skip the artificial-path walks")
     args = ap.parse_args(argv)
 
@@ -262,7 +329,7 @@ def main(argv=None):
     header(f"{desc}, preset {model.preset.name}, {model.fps:g} fps, pelvis height {float(model.pelvis_height):.3f} m")
     data = cmu_data_dir(args.data)
     fit = None
-    recs = {}
+    recs, stats = {}, {}
     if data is None:
         print("\nno CMU data found: recordings and --loo skipped")
     else:
@@ -271,7 +338,8 @@ def main(argv=None):
         fit = fit_cadence(stats)
         reference_at_speeds(stats, *fit)
     if not args.no_synthesis:
-        synth_table(model, args.seconds, fit)
+        results = synth_table(model, args.seconds, fit)
+        goals_table(results, stats if recs else {}, fit, tuple(args.reference))
     if args.loo:
         if not recs:
             sys.exit("--loo needs the CMU subject-16 trials")

@@ -99,6 +99,15 @@ def test_straight_stick_walk_known_figures(f_stride):
     assert g.seconds == pytest.approx(20.0) and g.frames == 2400
 
 
+@pytest.mark.parametrize(("f_stride", "inside"), [(0.3, False), (2.0, False), (0.45, True), (1.5, True)])
+def test_stride_outside_the_band_is_flagged(f_stride, inside):
+    pos, line = _straight_walk(f_stride=f_stride)
+    g = gait_statistics(_stick(pos), main_path=line)
+    assert g.stride_peak_in_band is inside
+    if inside:
+        assert g.cadence == pytest.approx(120 * f_stride, abs=0.15)
+
+
 def test_sway_about_the_lowpassed_path():
     # A 1 s box filter averages a 1 Hz sway to exactly zero (away from the padded ends),
     # so without a main path the sway is still the amplitude / sqrt 2.

@@ -219,6 +219,9 @@ class GaitStatistics:
         speed: median horizontal speed of the main path (m/s).
         cadence: steps per minute (two steps per stride).
         stride_frequency: strides per second (Hz), ``cadence / 120``.
+        stride_peak_in_band: False when the toe lead's spectrum is larger somewhere in
+            0.2-3.2 Hz outside the 0.4-1.6 Hz band than inside it: the strongest
+            oscillation is not a walking stride, and the cadence is not a measurement.
         stride_length: ``speed / stride_frequency`` (m per stride, two steps).
         bob: standard deviation of the root height (m).
         sway: standard deviation of the root's lateral offset from the main path (m).
@@ -236,6 +239,7 @@ class GaitStatistics:
     speed: float
     cadence: float
     stride_frequency: float
+    stride_peak_in_band: bool
     stride_length: float
     bob: float
     sway: float
@@ -303,12 +307,20 @@ def _toe_lead(pos, toes, direction):
     return lead - lead.mean()
 
 
-def _stride_frequency(lead: np.ndarray, fps: float) -> float:
-    """Dominant frequency (Hz) in ``STRIDE_BAND_HZ`` of the Hann-windowed toe lead."""
+def _stride_peak(lead: np.ndarray, fps: float) -> tuple[float, bool]:
+    """Dominant frequency (Hz) in ``STRIDE_BAND_HZ`` of the Hann-windowed toe lead, and
+    whether it is also the largest value an octave either side of the band (False: the
+    strongest oscillation lies outside the band; the in-band maximum is its skirt)."""
     spec = np.abs(np.fft.rfft(lead * np.hanning(len(lead)), _FFT_LENGTH))
     f = np.fft.rfftfreq(_FFT_LENGTH, 1.0 / fps)
     band = (f > STRIDE_BAND_HZ[0]) & (f < STRIDE_BAND_HZ[1])
-    return float(f[band][np.argmax(spec[band])])
+    wide = (f > STRIDE_BAND_HZ[0] / 2) & (f < STRIDE_BAND_HZ[1] * 2)
+    peak = float(np.max(spec[band]))
+    return float(f[band][np.argmax(spec[band])]), bool(peak >= np.max(spec[wide]))
+
+
+def _stride_frequency(lead: np.ndarray, fps: float) -> float:
+    return _stride_peak(lead, fps)[0]
 
 
 def _lean(pos, neck, direction, fps):
@@ -363,7 +375,10 @@ def gait_statistics(
     - **cadence** (steps/min): ``120 f``, with ``f`` (Hz) the frequency of the largest
       peak in 0.4-1.6 Hz of the amplitude spectrum of the toe lead
       ``s_t = (toe_L - toe_R) . d_t`` (mean removed, Hann window, zero-padded to 65536
-      samples). One stride (two steps) is one period of ``s``.
+      samples). One stride (two steps) is one period of ``s``. ``stride_peak_in_band``
+      says whether that peak is also the spectrum's largest value in 0.2-3.2 Hz (an
+      octave either side of the band); if not, the strongest oscillation of the toes
+      is outside the band and the in-band maximum is only its skirt.
     - **stride length** (m): speed / ``f``.
     - **bob** (m): standard deviation of the root height.
     - **sway** (m): standard deviation of ``(root_t - m_t) . n_t`` with
@@ -397,7 +412,7 @@ def gait_statistics(
     toe_idx = _find_pair(names, TOE_NAMES if toes is None else (tuple(toes),), "toe")
     root = pos[:, 0]
     main, direction, speed_t = _walk_frame(root[:, [0, 2]], _check_main_path(main_path, n), fps)
-    f_stride = _stride_frequency(_toe_lead(pos, toe_idx, direction), fps)
+    f_stride, in_band = _stride_peak(_toe_lead(pos, toe_idx, direction), fps)
     lateral = np.stack([-direction[:, 1], direction[:, 0]], 1)
     sway = np.sum((root[:, [0, 2]] - main) * lateral, axis=1)
     neck = next((names.index(k) for k in NECK_NAMES if k in names), None)
@@ -410,6 +425,7 @@ def gait_statistics(
         speed=speed,
         cadence=120.0 * f_stride,
         stride_frequency=f_stride,
+        stride_peak_in_band=in_band,
         stride_length=speed / f_stride,
         bob=float(root[:, 1].std()),
         sway=float(sway.std()),
