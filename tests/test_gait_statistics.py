@@ -307,3 +307,21 @@ def test_evaluate_reports_synthesis_beside_the_recording(cmu_dir):
         assert row[k] == pytest.approx(getattr(art, k), rel=1e-6, abs=1e-9)
     assert res["synthesis"] == row  # one trial: the mean is that trial
     assert row["lean_into_turns_recorded"] > 0.5  # a 90-degree left turn, leaning in
+
+
+def test_cli_evaluate_prints_the_synthesis_table(cmu_dir):
+    from click.testing import CliRunner
+
+    from locojax.cli import cli
+
+    d = cmu_dir / "07"
+    result = CliRunner().invoke(cli, ["evaluate", str(d / "07_06.amc"), "--asf", str(d / "07.asf")],
+                                env={"LOCOJAX_DEBUG": ""})
+    assert result.exit_code == 0, result.output
+    lines = result.stdout.splitlines()
+    head = next(i for i, ln in enumerate(lines) if "synthesised" in ln and "recorded" in ln)
+    table = {ln.strip().split("  ")[0]: ln.split() for ln in lines[head + 1 : head + 9]}
+    rec = gait_statistics(io.read_amc(d / "07_06.amc", d / "07.asf"))
+    assert float(table["cadence"][-1]) == pytest.approx(rec.cadence, rel=5e-3)  # 3 significant digits
+    assert float(table["pelvis bob (std)"][-1]) == pytest.approx(rec.bob * 1e3, rel=5e-3)
+    assert table["lean into turns"][-2:] == ["n/a", "n/a"]  # a straight walk
