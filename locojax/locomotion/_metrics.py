@@ -207,7 +207,7 @@ TURN_RATE = 0.3
 GMD_HEIGHT = 0.05
 GMD_SPEED = 0.5
 _FFT_LENGTH = 1 << 16  # zero-padded spectrum: 120 fps / 65536 = 0.002 Hz bins (0.2 steps/min)
-_MIN_TURN_FRAMES = 10  # fewer turning frames than this: no lean is reported
+_MIN_TURN_FRAMES = 10  # this many turning frames or fewer: no lean is reported
 
 
 @dataclasses.dataclass(frozen=True)
@@ -258,9 +258,9 @@ class GaitStatistics:
 def _box_lowpass(x: np.ndarray, fps: float, seconds: float = 1.0) -> np.ndarray:
     """Moving average over ``round(seconds * fps)`` frames, ends padded with the edge values.
 
-    The same 1 s box filter as the reference checker; a 1 s box removes a stride at
-    exactly 1 Hz and attenuates 0.8-1.2 Hz strides to 10-20 % (sinc), so what is left is
-    the intended path plus a little of the zig-zag."""
+    A 1 s box has gain sinc(f / 1 Hz): it removes a sway at exactly 1 Hz and leaves at
+    most a quarter of one at 0.8-1.2 Hz (16-23 %), so what is left is the intended path
+    plus a little of the zig-zag."""
     k = max(1, int(round(seconds * fps)))
     kernel = np.ones(k) / k
     padded = np.pad(x, ((k, k), (0, 0)), mode="edge")
@@ -393,7 +393,8 @@ def gait_statistics(
       a straight walk, or when the skeleton has no lower neck.
     - **foot_skate**: the project's measure, `foot_skate` (ankle and toe within 2.5 cm
       of their ground, fastest joint above 0.3 m/s).
-    - **skate_gmd**: the GMD skating ratio: over each frame step, a toe skates when it is
+    - **skate_gmd**: the skating ratio of GMD (Karunratanakul et al., Guided Motion
+      Diffusion, ICCV 2023): over each frame step, a toe skates when it is
       below 5 cm (above the 5th percentile of both toes' heights) in both frames and its
       horizontal speed exceeds 0.5 m/s in that step and in a centred 5-step mean; the
       ratio is the fraction of steps in which either toe skates. **skate_strict** is the
