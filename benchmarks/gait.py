@@ -292,7 +292,12 @@ def loo(recs: dict, presets) -> None:
             t0 = time.perf_counter()
             model = identify_locomotion(train, preset=preset)
             t_id = time.perf_counter() - t0
-            r = evaluate(model, [motions[k]])
+            try:
+                r = evaluate(model, [motions[k]])
+            except ValueError as e:  # e.g. a trial the model refuses to walk (its speed range)
+                print(f"| {preset} | {name} | {SUBJECT_16[name]} | evaluate refused: {e} |" + " |" * 13 + f" {t_id:.1f} |",
+                      flush=True)
+                continue
             rows.append((name, r))
             syn = r["synthesis"]
             gait = " | ".join(f"{_f(syn[q], s, d)}/{_f(syn[q + '_recorded'], s, d)}" for q, s, d in zip(keys, scales, digits))
@@ -308,7 +313,7 @@ def loo(recs: dict, presets) -> None:
                 vals = [r["synthesis"][q] for r in sel if r["synthesis"][q] is not None]
                 syn[q] = float(np.mean(vals)) if vals else None
             gait = " | ".join(f"{_f(syn[q], s, d)}/{_f(syn[q + '_recorded'], s, d)}" for q, s, d in zip(keys, scales, digits))
-            print(f"| **{preset}** | **mean, {group}** | {len(sel)} | **{np.mean([r['mean_vaf'] for r in sel]):.1f}** | "
+            print(f"| **{preset}** | **mean, {group}** | {len(sel)} evaluated | **{np.mean([r['mean_vaf'] for r in sel]):.1f}** | "
                   + " | ".join(f"{v:.1f}" for v in chains.values()) + f" | {gait} | |", flush=True)
 
 
