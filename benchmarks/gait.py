@@ -273,9 +273,10 @@ def goals_table(results, stats: dict, fit, subjects) -> None:
 # ---------------------------------------------------------------- leave-one-out
 
 
-def loo(recs: dict, presets) -> None:
+def loo(recs: dict, presets, held_out=None) -> None:
     names = [n for n in SUBJECT_16 if n in recs]
     motions = [recs[n][1] for n in names]
+    folds = [k for k, n in enumerate(names) if held_out is None or n in held_out]
     print(f"\n## Leave-one-out over subject 16 ({len(names)} trials; identify on the others, evaluate the held-out one)\n")
     print("VAF: real pelvis path driving, initial states from the first 0.5 s. Gait: the model walking the "
           "trial's main path as an artificial path (syn) beside the recording (rec).\n")
@@ -287,7 +288,8 @@ def loo(recs: dict, presets) -> None:
     print("|" + "---|" * 17)
     for preset in presets:
         rows = []
-        for k, name in enumerate(names):
+        for k in folds:
+            name = names[k]
             train = [m for j, m in enumerate(motions) if j != k]
             t0 = time.perf_counter()
             model = identify_locomotion(train, preset=preset)
@@ -324,6 +326,8 @@ def main(argv=None):
     ap.add_argument("--seconds", type=float, default=60.0, help="length of the straight walks (s)")
     ap.add_argument("--loo", action="store_true", help="leave-one-out over subject 16")
     ap.add_argument("--presets", nargs="+", default=[DEFAULT_PRESET], help="presets for --loo")
+    ap.add_argument("--loo-trials", nargs="+", default=None, metavar="TRIAL",
+                    help="hold out only these subject-16 trials (e.g. 16_31); the others still train each fold")
     ap.add_argument("--reference", nargs="+", default=["16", "07"], choices=["16", "07"],
                     help="subjects whose straight walks are the bob / sway / skate reference in the goals table")
     ap.add_argument("--no-synthesis", action="store_true", help="skip the artificial-path walks")
@@ -348,7 +352,7 @@ def main(argv=None):
     if args.loo:
         if not recs:
             sys.exit("--loo needs the CMU subject-16 trials")
-        loo(recs, args.presets)
+        loo(recs, args.presets, args.loo_trials)
 
 
 if __name__ == "__main__":
