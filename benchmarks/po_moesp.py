@@ -7,9 +7,17 @@ locojax reported separately, = first call minus the warm median). VAF = mean
 per-channel VAF (%) of the simulated output on a separate validation record (5,000
 samples), with x0 fitted by locojax.estimate_x0 for every method alike.
 
-Threads: OPENBLAS_NUM_THREADS=1 and single-threaded XLA are set before numpy/jax are
-imported, so every method runs on one core (SLICOT and locojax's correlation step both
-use OpenBLAS). Pass --threads N to change it.
+Threads: the process is pinned with ``os.sched_setaffinity`` to ``--cores`` (default CPU
+0) before numpy and jax start their thread pools, so every method, SLICOT's OpenBLAS
+calls and locojax's XLA client alike, runs on the same core(s); BLAS thread counts are
+set to the number of pinned cores, and on one core XLA's Eigen pool is switched off
+(``--xla_cpu_multi_thread_eigen=false``). Repeats are interleaved: each round calls
+every method once, so a burst of load on a shared machine hits all of them.
+
+SLICOT is called through ctrlsys (a C port of SLICOT): IB01AD (MOESP, Cholesky of the
+correlation matrix, one batch) then IB01BD with JOB='A', JOBCK='N': A, C by MOESP and
+B, D by the combined method, no noise covariances and no Kalman gain (no Riccati
+solve), which is what locojax.po_moesp computes.
 
     python benchmarks/po_moesp.py            # N = 2e3, 2e4, 2e5, 1e6
     python benchmarks/po_moesp.py --quick    # N = 2e3, 2e4 only, fewer repeats
@@ -19,21 +27,18 @@ import argparse
 import os
 import sys
 
+import _bench
+
 _parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
 _parser.add_argument("--quick", action="store_true", help="N = 2,000 and 20,000 only, fewer repeats")
-_parser.add_argument("--threads", type=int, default=1, help="BLAS / XLA threads (default 1)")
+_parser.add_argument("--cores", default="0", help="CPU ids to pin to, comma list, or 'all' (default 0)")
 _parser.add_argument("--sizes", type=str, default=None, help="comma-separated N list (overrides)")
 ARGS = _parser.parse_args()
 
-os.environ["OPENBLAS_NUM_THREADS"] = str(ARGS.threads)
-os.environ["OMP_NUM_THREADS"] = str(ARGS.threads)
-os.environ["MKL_NUM_THREADS"] = str(ARGS.threads)
-if ARGS.threads == 1:
-    os.environ["XLA_FLAGS"] = (
-        os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
-    )
+CORES = _bench.pin(ARGS.cores)
+if len(CORES) == 1:
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
-import platform  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 
@@ -95,7 +100,7 @@ def run_slicot(u, y):
     _, r, _, _, info = ctrlsys.ib01ad("M", "C", "N", "O", "N", "N", HORIZON, N_IN, N_OUT, uf, yf, 0.0, -1.0)
     if info != 0:
         raise RuntimeError(f"ib01ad info={info}")
-    out = ctrlsys.ib01bd("C", "A", "K", HORIZON, N_STATES, N_IN, N_OUT, T, r, 0.0)
+    out = ctrlsys.ib01bd("C", "A", "N", HORIZON, N_STATES, N_IN, N_OUT, T, r, 0.0)
     if out[-1] != 0:
         raise RuntimeError(f"ib01bd info={out[-1]}")
     A, C, B, D = out[:4]
@@ -161,27 +166,8 @@ PEERS = [
 ]
 
 
-def timed(fn, u, y, repeats):
-    times = []
-    out = None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn(u, y)
-        times.append(time.perf_counter() - t0)
-    return out, float(np.median(times))
-
-
-def versions():
-    import importlib.metadata as md
-
-    names = ["jax", "jaxlib", "equinox", "numpy", "ctrlsys", "sippy-unipi", "nfoursid", "psid", "control"]
-    out = []
-    for n in names:
-        try:
-            out.append(f"{n} {md.version(n)}")
-        except md.PackageNotFoundError:
-            out.append(f"{n} (missing)")
-    return ", ".join(out)
+PACKAGES = ["jax", "jaxlib", "equinox", "numpy", "scipy", "ctrlsys", "sippy-unipi", "nfoursid", "psid", "control"]
+SLOW = ("nfoursid", "SIPPY", "PSID")  # 3 rounds at most
 
 
 def main():
@@ -190,50 +176,59 @@ def main():
         sizes = [int(s) for s in ARGS.sizes.split(",")]
     true = make_system()
     uv, yv = make_data(true, N_VALID, seed=99)
-    print(f"# PO-MOESP benchmark: n={N_STATES}, m={N_IN}, p={N_OUT}, horizon={HORIZON}, noise {NOISE:.0%} of output RMS")
-    print(f"# machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, {platform.python_version()}")
-    print(f"# threads: OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}, XLA_FLAGS={os.environ.get('XLA_FLAGS', '').strip()}")
-    print(f"# jax backend: {jax.default_backend()}; {versions()}")
+    print(
+        _bench.header(
+            f"PO-MOESP benchmark: n={N_STATES}, m={N_IN}, p={N_OUT}, horizon={HORIZON}, noise {NOISE:.0%} of output RMS",
+            PACKAGES,
+            [
+                f"jax backend {jax.default_backend()}, x64 {jax.config.jax_enable_x64}",
+                "SLICOT (ctrlsys, a C port of SLICOT): ib01ad('M','C','N','O','N','N', nobr=10, tol=-1) "
+                "then ib01bd('C','A','N', ...): A, B, C, D only (no covariances, no Kalman gain)",
+                "SIPPY: system_identification(..., 'MOESP', SS_f=10, SS_fixed_order=8, SS_D_required=True); "
+                "nfoursid: NFourSID(num_block_rows=10).system_identification(rank=8); "
+                "PSID: IPSID(nx=8, n1=0, i=10); python-control: markov(21) + eigensys_realization(8, 10, 10)",
+            ],
+        )
+    )
     print()
-    print(f"| {'N':>9} | {'method':<26} | {'time (s)':>9} | {'vs SLICOT':>9} | {'VAF (%)':>8} | note |")
-    print(f"|{'-' * 11}|{'-' * 28}|{'-' * 11}|{'-' * 11}|{'-' * 10}|------|")
+    print(f"| {'N':>9} | {'method':<26} | {'time (s)':>9} | {'runs':>4} | {'vs SLICOT':>9} | {'VAF (%)':>8} | note |")
+    print(f"|{'-' * 11}|{'-' * 28}|{'-' * 11}|{'-' * 6}|{'-' * 11}|{'-' * 10}|------|")
     for T in sizes:
         u, y = make_data(true, T, seed=T)
         repeats = 3 if T >= 200_000 else (5 if ARGS.quick else 9)
-        rows = []
-        slicot_time = None
+        fns, notes, outs = {}, {}, {}
         for name, fn, limit in PEERS:
             if limit is not None and T > limit:
-                rows.append((name, None, None, f"skipped above N={limit:,} (slow)"))
+                notes[name] = f"skipped above N={limit:,} (slow)"
                 continue
-            note = ""
             try:
-                if name == "locojax":
-                    t0 = time.perf_counter()
-                    fn(u, y)
-                    first = time.perf_counter() - t0
-                    out, t = timed(fn, u, y, repeats)
-                    note = f"compile ~{max(first - t, 0.0):.2f} s (first call {first:.2f} s)"
-                else:
-                    fn(u, y)  # warm-up (imports, caches)
-                    # (the warm-up also protects against one-off costs being counted)
-                    slow = name.startswith(("nfoursid", "SIPPY", "PSID"))
-                    out, t = timed(fn, u, y, 3 if slow else repeats)
-                v = validation_vaf(out, uv, yv)
+                # Warm-up, for every method alike: locojax compiles, the peers import and fill caches.
+                t0 = time.perf_counter()
+                outs[name] = fn(u, y)
+                first = time.perf_counter() - t0
             except Exception as exc:  # report, do not hide
-                rows.append((name, None, None, f"failed: {type(exc).__name__}: {str(exc)[:60]}"))
+                notes[name] = f"failed: {type(exc).__name__}: {str(exc)[:60]}"
                 continue
-            if name.startswith("SLICOT"):
-                slicot_time = t
-            rows.append((name, t, v, note))
-        for name, t, v, note in rows:
+            notes[name] = f"first call {first:.2f} s"
+            fns[name] = lambda fn=fn, name=name: outs.__setitem__(name, fn(u, y))
+        times = _bench.interleaved(fns, repeats, {n: min(3, repeats) for n in fns if n.startswith(SLOW)})
+        med = {n: _bench.median(t) for n, t in times.items()}
+        slicot_time = med.get("SLICOT (ctrlsys)")
+        if "locojax" in med:
+            first = float(notes["locojax"].split()[2])
+            notes["locojax"] = f"compile ~{max(first - med['locojax'], 0.0):.2f} s (first call {first:.2f} s)"
+        for name, _, _ in PEERS:
+            t = med.get(name)
+            v = validation_vaf(outs[name], uv, yv) if name in outs else None
             ratio = f"{t / slicot_time:.2f}x" if (t is not None and slicot_time) else "-"
             ts = f"{t:.4f}" if t is not None else "-"
             vs = f"{v:.3f}" if v is not None else "-"
-            print(f"| {T:>9,} | {name:<26} | {ts:>9} | {ratio:>9} | {vs:>8} | {note} |")
+            runs = len(times.get(name, []))
+            print(f"| {T:>9,} | {name:<26} | {ts:>9} | {runs:>4} | {ratio:>9} | {vs:>8} | {notes[name]} |")
         sys.stdout.flush()
     print()
-    print("vs SLICOT = time / SLICOT time at the same N (below 1 = faster than SLICOT).")
+    print("time = median of interleaved warm runs; vs SLICOT = time / SLICOT time at the same N (below 1 = faster).")
+    print(f"# load avg at end {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 
 if __name__ == "__main__":

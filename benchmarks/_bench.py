@@ -1,0 +1,98 @@
+"""Shared plumbing of the benchmark scripts: core pinning, the printed header, interleaved timing.
+
+Import it before numpy and jax (``pin`` must run before their thread pools start, so that
+every thread they create inherits the affinity):
+
+    import _bench
+    CORES = _bench.pin(_bench.cores_arg())
+
+The scripts run as ``python benchmarks/NAME.py``, so this directory is on ``sys.path``.
+"""
+
+import os
+import platform
+import statistics
+import sys
+import time
+
+
+def cores_arg(default="0"):
+    """The ``--cores`` value from argv (comma list of CPU ids), read before argparse runs."""
+    for i, a in enumerate(sys.argv):
+        if a == "--cores" and i + 1 < len(sys.argv):
+            return sys.argv[i + 1]
+        if a.startswith("--cores="):
+            return a.split("=", 1)[1]
+    return default
+
+
+def pin(cores: str):
+    """Pin this process (and every thread and child started later) to ``cores``.
+
+    ``cores`` is a comma list of CPU ids, or "all" to leave the affinity alone. BLAS
+    thread counts follow the number of pinned cores, so numpy, SciPy and OpenBLAS-based
+    peers cannot use more cores than locojax's XLA client.
+    """
+    if cores != "all":
+        ids = {int(c) for c in cores.split(",")}
+        os.sched_setaffinity(0, ids)
+    n = len(os.sched_getaffinity(0))
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(n)
+    return sorted(os.sched_getaffinity(0))
+
+
+def versions(names):
+    import importlib.metadata as md
+
+    out = []
+    for n in names:
+        try:
+            out.append(f"{n} {md.version(n)}")
+        except md.PackageNotFoundError:
+            out.append(f"{n} (missing)")
+    return ", ".join(out)
+
+
+def header(title, packages, extra=()):
+    """Lines naming the machine, the load, the pinning, thread settings and versions."""
+    cpu = "?"
+    try:
+        cpu = next(ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    lines = [
+        f"# {title}",
+        f"# machine: {platform.machine()} {cpu}, {os.cpu_count()} CPUs, load avg "
+        + " ".join(f"{v:.2f}" for v in os.getloadavg())
+        + f"; {platform.platform()}, python {platform.python_version()}",
+        f"# pinned to CPU(s) {sorted(os.sched_getaffinity(0))} with os.sched_setaffinity (threads and subprocesses inherit it); "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', '-')}, "
+        f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '').strip() or '(unset)'}",
+        f"# versions: {versions(packages)}",
+    ]
+    lines += [f"# {e}" for e in extra]
+    return "\n".join(lines)
+
+
+def interleaved(fns, repeats, counts=None):
+    """Time each of ``fns`` (name -> zero-argument callable) ``repeats`` times, round-robin.
+
+    Round k calls every function once (those whose ``counts[name]`` is below k are left
+    out), so a burst of load on the shared machine hits every method alike. Returns
+    name -> list of seconds. Warm-up is the caller's business.
+    """
+    counts = counts or {}
+    times = {name: [] for name in fns}
+    for k in range(repeats):
+        for name, fn in fns.items():
+            if k >= counts.get(name, repeats):
+                continue
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    return times
+
+
+def median(xs):
+    return statistics.median(xs) if xs else float("nan")
