@@ -1,33 +1,42 @@
-"""Synthesis throughput of the full body (issue 5, "Speed"), in character-frames per second.
+"""Synthesis throughput of the full body, in character-frames per second.
 
 locojax: ``synthesize_batch(model, paths, dtype=float32)`` with the pretrained model: one
 jitted, vmapped call that runs the oscillator (zig-zag), the heading from the path
 tangent, the stride-phase features (an FFT over each whole path), PS, the five chains as
 one cascade (``chain_cascade``) and every joint's exp-map -> Euler angles, for batches of
-B paths of 10 s (1200 frames at 120 Hz); large batches use its ``chunk`` argument to stay
-within memory.
+B paths of 10 s (1200 frames at 120 Hz); batches above ``--chunk`` use its ``chunk``
+argument to stay within memory.
 
-Peer: a plain numpy per-frame loop doing the same maths (the oscillator step, heading from
-the central-difference tangent with unwrapping, the phase FFT once per path, the PS step,
-the cascade step x_{t+1} = A x + B w, y = C x + D w with the matrices ``chain_cascade``
-builds, then per joint exp-map -> rotation matrix (Rodrigues) -> Euler angles), timed on a
-few characters. Before timing, its output is checked against ``synthesize_batch`` in
-float64 on one path (max deviation printed), so both do the same work.
+Peer: the same maths in numpy, vectorised over the batch and over time wherever there is
+no recursion: the heading (central differences, hold, unwrap), the stride-phase FFT, the
+phase features, every input product and output map, and all the rotation conversions
+(Rodrigues, yaw, matrix -> Euler) run on whole (batch, time, ...) arrays; only the state
+recursions (oscillator, PS, the chain cascade: x_{t+1} = A x_t + B w_t) loop over time,
+each step one matrix product for the whole batch. It runs in the same dtype as locojax
+(float32) and in the same chunks. Before timing, it is checked against
+``synthesize_batch`` in float64 on a few paths (max deviation printed).
 
-    python benchmarks/synthesis.py [--batches 1 64 1024 8192] [--chunk 128] [--numpy-chars 3]
+Threads: the process is pinned with ``os.sched_setaffinity`` to ``--cores`` (default CPU
+0) before numpy and jax start, OpenBLAS gets one thread per pinned core, and on one core
+XLA's Eigen pool is off (``--xla_cpu_multi_thread_eigen=false``): both sides use the same
+core(s).
 
-Run it on a quiet machine: warm times are medians, compile time (first call minus the warm
-median) is reported separately, peak RSS is the process's so far (batches run in
+    python benchmarks/synthesis.py [--batches 1 64 1024 8192] [--chunk 128] [--cores 0]
+
+Warm times are medians of runs interleaved between the two sides; compile time is the
+first call minus the warm median; peak RSS is the process's so far (batches run in
 increasing size). float32 runs with x64 disabled, so every intermediate is float32.
 """
 
 import os
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # numpy's tiny matvecs: no thread pool
+import _bench
+
+CORES = _bench.pin(_bench.cores_arg())
+if len(CORES) == 1:
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
 import argparse  # noqa: E402
-import math  # noqa: E402
-import platform  # noqa: E402
 import resource  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
@@ -38,10 +47,9 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import locojax  # noqa: E402
+from locojax import simulate  # noqa: E402
 from locojax.locomotion import chain_cascade, load_pretrained, path_from_spec, synthesize_batch  # noqa: E402
-from locojax.locomotion._synthesis import _batch_jit, euler_orders as _euler_orders  # noqa: E402
 from locojax.locomotion._paths import STRIDE_BAND_HZ  # noqa: E402
-from locojax._statespace import simulate  # noqa: E402
 
 AXIS = {"X": 0, "Y": 1, "Z": 2}
 
@@ -65,14 +73,25 @@ def make_paths(model, n: int, frames: int) -> np.ndarray:
 # ----------------------------------------------------------------------------- numpy peer
 
 
-def numpy_model(model) -> dict:
-    """The model's matrices as float64 numpy arrays (call with x64 enabled)."""
+def euler_orders(model) -> tuple:
+    """BVH rotation channel order of the pelvis, and of every joint of each chain."""
+    sk = model.skeleton
+
+    def order(name):
+        letters = "".join(c[0] for c in sk.channels[sk.index(name)] if c.endswith("rotation"))
+        return letters if len(letters) == 3 else "ZYX"
+
+    return (order(model.spec.pelvis),) + tuple(tuple(order(j) for j in joints) for _, joints in model.spec.chains)
+
+
+def numpy_model(model, dtype) -> dict:
+    """The model's matrices as numpy arrays of ``dtype`` (call with x64 enabled)."""
     pre = model.preset
     if pre.pelvis_frame != "heading":
-        raise ValueError("the numpy loop implements the heading preset (the pretrained model's) only")
+        raise ValueError("the numpy peer implements the heading preset (the pretrained model's) only")
     width = 3 + 2 * pre.harmonics  # chain input: [PS exp-map (3); phase features (2H)]
     cas = chain_cascade(model.chains, model.neck_columns, pre, width)
-    f = lambda a: np.asarray(a, np.float64)  # noqa: E731
+    f = lambda a: np.asarray(a, dtype)  # noqa: E731
     osc, ps = model.oscillation, model.ps
     return {
         "osc": (f(osc.model.A), f(osc.model.C), f(osc.y_mean), f(osc.x0)),
@@ -80,110 +99,123 @@ def numpy_model(model) -> dict:
         "cascade": (f(cas.A), f(cas.B), f(cas.C), f(cas.D), np.concatenate([f(b.x0) for b in model.chains])),
         "harmonics": pre.harmonics,
         "fps": model.fps,
-        "orders": _euler_orders(model),
+        "orders": euler_orders(model),
         "split": np.cumsum([0] + [b.model.noutputs // 3 for b in model.chains]),
+        "dtype": dtype,
     }
 
 
 def np_rodrigues(v: np.ndarray) -> np.ndarray:
-    """Exp-maps (n, 3) rad -> rotation matrices (n, 3, 3): I + sin t K + (1 - cos t) K^2."""
-    t = np.sqrt(np.sum(v * v, axis=1))
-    small = t < 1e-8
-    ts = np.where(small, 1.0, t)
-    a = np.where(small, 1.0 - t * t / 6.0, np.sin(ts) / ts)
-    b = np.where(small, 0.5 - t * t / 24.0, (1.0 - np.cos(ts)) / (ts * ts))
-    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    """Exp-maps (..., 3) rad -> rotation matrices (..., 3, 3): I + sin t K + (1 - cos t) K^2."""
+    t = np.sqrt(np.sum(v * v, axis=-1))
+    small = t < 1e-4 if v.dtype == np.float32 else t < 1e-8
+    ts = np.where(small, 1.0, t).astype(v.dtype)
+    a = np.where(small, 1.0 - t * t / 6.0, np.sin(ts) / ts).astype(v.dtype)
+    b = np.where(small, 0.5 - t * t / 24.0, (1.0 - np.cos(ts)) / (ts * ts)).astype(v.dtype)
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
     zero = np.zeros_like(x)
-    K = np.stack([np.stack([zero, -z, y], 1), np.stack([z, zero, -x], 1), np.stack([-y, x, zero], 1)], 1)
-    return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
+    K = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], -2)
+    return np.eye(3, dtype=v.dtype) + a[..., None, None] * K + b[..., None, None] * (K @ K)
 
 
 def np_matrix_to_euler(R: np.ndarray, order: str) -> np.ndarray:
-    """(n, 3, 3) -> intrinsic Euler angles (n, 3) in degrees, R = R_i(a) R_j(b) R_k(c)."""
+    """(..., 3, 3) -> intrinsic Euler angles (..., 3) in degrees, R = R_i(a) R_j(b) R_k(c)."""
     i, j, k = (AXIS[c] for c in order)
     s = 1.0 if (j - i) % 3 == 1 else -1.0
-    cb = np.hypot(R[:, i, i], R[:, i, j])
-    b = np.arctan2(s * R[:, i, k], cb)
+    cb = np.hypot(R[..., i, i], R[..., i, j])
+    b = np.arctan2(s * R[..., i, k], cb)
     gimbal = cb <= 64 * np.finfo(R.dtype).eps
-    a = np.arctan2(np.where(gimbal, s * R[:, k, j], -s * R[:, j, k]), np.where(gimbal, R[:, j, j], R[:, k, k]))
+    a = np.arctan2(np.where(gimbal, s * R[..., k, j], -s * R[..., j, k]), np.where(gimbal, R[..., j, j], R[..., k, k]))
     ca, sa = np.cos(a), np.sin(a)
-    c = np.arctan2(s * (ca * R[:, j, i] + s * sa * R[:, k, i]), ca * R[:, j, j] + s * sa * R[:, k, j])
-    return np.degrees(np.stack([a, b, c], axis=1))
+    c = np.arctan2(s * (ca * R[..., j, i] + s * sa * R[..., k, i]), ca * R[..., j, j] + s * sa * R[..., k, j])
+    return np.degrees(np.stack([a, b, c], axis=-1))
+
+
+def np_heading(main: np.ndarray, min_step: float = 1e-4) -> np.ndarray:
+    """Heading (B, T) of the ground tangent, held where the path stands still, unwrapped."""
+    ground = main[..., [0, 2]]
+    tangent = np.gradient(ground, axis=1)
+    moving = np.linalg.norm(tangent, axis=-1) > min_step
+    raw = np.arctan2(tangent[..., 0], tangent[..., 1])
+    idx = np.arange(main.shape[1])
+    last = np.maximum.accumulate(np.where(moving, idx, -1), axis=1)
+    first = np.argmax(moving, axis=1)[:, None]
+    src = np.where(last >= 0, last, first)
+    held = np.where(moving.any(axis=1, keepdims=True), np.take_along_axis(raw, src, axis=1), 0.0)
+    return np.unwrap(held, axis=1).astype(main.dtype)
 
 
 def np_gait_phase(lateral: np.ndarray, fps: float) -> np.ndarray:
-    """Stride phase: band-passed analytic signal of the mirror-padded sway (one FFT)."""
-    x = lateral - lateral.mean()
-    T = x.shape[0]
-    padded = np.concatenate([x[::-1], x, x[::-1]])
+    """Stride phase (B, T): band-passed analytic signal of the mirror-padded sway (one FFT each)."""
+    x = lateral - lateral.mean(axis=1, keepdims=True)
+    T = x.shape[1]
+    padded = np.concatenate([x[:, ::-1], x, x[:, ::-1]], axis=1)
     f = np.fft.fftfreq(3 * T, d=1.0 / fps)
     gain = np.where((f > STRIDE_BAND_HZ[0]) & (f < STRIDE_BAND_HZ[1]), 2.0, 0.0)
-    return np.angle(np.fft.ifft(np.fft.fft(padded) * gain)[T : 2 * T])
+    return np.angle(np.fft.ifft(np.fft.fft(padded, axis=1) * gain, axis=1)[:, T : 2 * T]).astype(lateral.dtype)
 
 
-def numpy_character(M: dict, main: np.ndarray):
-    """One character, frame by frame. Returns (full path, pelvis Euler, chain Euler list)."""
-    T = main.shape[0]
-    oA, oC, oy, z = M["osc"][0], M["osc"][1], M["osc"][2], M["osc"][3].copy()
-    psi = np.empty(T)
-    full = np.empty((T, 3))
-    lateral = np.empty(T)
-    corr, prev, held = 0.0, None, 0.0  # (a path that starts standing still would start at 0)
-    # pass 1, per frame: heading from the tangent, the oscillator's zig-zag, the sway
+def np_rollout(A, BW, x0):
+    """States (B, T, n) of x_{t+1} = A x_t + BW_t from x0: the only loop over time."""
+    Bn, T, n = BW.shape
+    X = np.empty((Bn, T, n), A.dtype)
+    x = np.broadcast_to(x0, (Bn, n)).astype(A.dtype)
+    At = np.ascontiguousarray(A.T)
     for t in range(T):
-        lo, hi = max(t - 1, 0), min(t + 1, T - 1)
-        dx, dz = (main[hi, 0] - main[lo, 0]) / (hi - lo), (main[hi, 2] - main[lo, 2]) / (hi - lo)
-        if math.hypot(dx, dz) > 1e-4:  # moving: else hold the last heading
-            held = math.atan2(dx, dz)
-        if prev is not None:  # np.unwrap, one step at a time
-            dd = held - prev
-            ddmod = (dd + math.pi) % (2 * math.pi) - math.pi
-            if ddmod == -math.pi and dd > 0:
-                ddmod = math.pi
-            if abs(dd) >= math.pi:
-                corr += ddmod - dd
-        prev = held
-        psi[t] = h = held + corr
-        zig = oy + oC @ z  # heading frame: forward, left, up
-        z = oA @ z
-        s, c = math.sin(h), math.cos(h)
-        off = np.array([zig[0] * s + zig[1] * c, zig[2], zig[0] * c - zig[1] * s])
-        full[t] = main[t] + off
-        lateral[t] = off[0] * c - off[2] * s
-    # once per path: the stride phase needs the whole sway (an FFT)
+        X[:, t] = x
+        x = x @ At + BW[:, t]
+    return X
+
+
+def numpy_batch(M: dict, mains: np.ndarray):
+    """(B, T, 3) paths -> (full paths, pelvis Euler (B, T, 3), five chain Euler (B, T, joints, 3))."""
+    dt = M["dtype"]
+    mains = np.asarray(mains, dt)
+    Bn, T, _ = mains.shape
+    psi = np_heading(mains)
+    oA, oC, oy, oz = M["osc"]
+    Z = np_rollout(oA, np.zeros((1, T, oA.shape[0]), dt), oz)[0]  # one zig-zag, shared by every path
+    zig = oy + Z @ oC.T  # heading frame: forward, left, up
+    s, c = np.sin(psi), np.cos(psi)
+    off = np.stack([zig[:, 0] * s + zig[:, 1] * c, np.broadcast_to(zig[:, 2], psi.shape), zig[:, 0] * c - zig[:, 1] * s], -1)
+    full = mains + off
+    lateral = off[..., 0] * c - off[..., 2] * s
     phase = np_gait_phase(lateral, M["fps"])
-    kk = np.arange(1, M["harmonics"] + 1)
-    pA, pB, pC, pD, um, us, py, x = M["ps"]
-    x = x.copy()
-    cA, cB, cC, cD, xc = M["cascade"]
-    xc = xc.copy()
+    arg = phase[..., None] * np.arange(1, M["harmonics"] + 1, dtype=dt)
+    feats = np.stack([np.cos(arg), np.sin(arg)], axis=-1).reshape(Bn, T, -1)  # [cos k, sin k]
+    pA, pB, pC, pD, um, us, py, px0 = M["ps"]
+    un = (feats - um) / us
+    Xp = np_rollout(pA, un @ pB.T, px0)
+    ps_out = py + Xp @ pC.T + un @ pD.T  # heading-relative pelvis exp-map
+    cA, cB, cC, cD, cx0 = M["cascade"]
+    w = np.concatenate([ps_out, feats, np.ones((Bn, T, 1), dt)], axis=-1)
+    Xc = np_rollout(cA, w @ cB.T, cx0)
+    y = Xc @ cC.T + w @ cD.T
+    z, o = np.zeros_like(psi), np.ones_like(psi)
+    yaw = np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
     orders, split = M["orders"], M["split"]
-    pelvis = np.empty((T, 3))
-    chains = [np.empty((T, split[k + 1] - split[k], 3)) for k in range(5)]
-    # pass 2, per frame: phase features, PS, the chain cascade, exp-map -> Euler
-    for t in range(T):
-        arg = phase[t] * kk
-        feats = np.stack([np.cos(arg), np.sin(arg)], axis=1).reshape(-1)  # [cos k, sin k]
-        un = (feats - um) / us
-        ps_out = py + (pC @ x + pD @ un)  # heading-relative pelvis exp-map
-        x = pA @ x + pB @ un
-        w = np.concatenate([ps_out, feats, [1.0]])
-        y = cC @ xc + cD @ w
-        xc = cA @ xc + cB @ w
-        s, c = math.sin(psi[t]), math.cos(psi[t])
-        yaw = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-        pelvis[t] = np_matrix_to_euler((yaw @ np_rodrigues(ps_out[None]))[None, 0], orders[0])[0]
-        mats = np_rodrigues(y.reshape(-1, 3))
-        for k in range(5):
-            # the joints of a CMU chain share one order: one vectorised call per chain
-            ch = mats[split[k] : split[k + 1]]
-            ords = orders[k + 1]
-            if all(o == ords[0] for o in ords):
-                chains[k][t] = np_matrix_to_euler(ch, ords[0])
-            else:
-                for jj, order in enumerate(ords):
-                    chains[k][t, jj] = np_matrix_to_euler(ch[jj : jj + 1], order)[0]
-    return full, pelvis, chains
+    pelvis = np_matrix_to_euler(yaw @ np_rodrigues(ps_out), orders[0])
+    mats = np_rodrigues(y.reshape(Bn, T, -1, 3))
+    chains = []
+    for k in range(5):
+        ch, ords = mats[:, :, split[k] : split[k + 1]], orders[k + 1]
+        if all(o == ords[0] for o in ords):  # a CMU chain's joints share one order: one call
+            chains.append(np_matrix_to_euler(ch, ords[0]))
+        else:
+            chains.append(np.stack([np_matrix_to_euler(ch[:, :, j], order) for j, order in enumerate(ords)], axis=2))
+    return full, pelvis, tuple(chains)
+
+
+def numpy_synthesize(M: dict, paths: np.ndarray, chunk: int | None):
+    """numpy_batch over ``chunk`` paths at a time (the whole batch when None)."""
+    if chunk is None or chunk >= paths.shape[0]:
+        return numpy_batch(M, paths)
+    parts = [numpy_batch(M, paths[i : i + chunk]) for i in range(0, paths.shape[0], chunk)]
+    return (
+        np.concatenate([p[0] for p in parts]),
+        np.concatenate([p[1] for p in parts]),
+        tuple(np.concatenate([p[2][k] for p in parts]) for k in range(5)),
+    )
 
 
 def angle_diff(a, b):
@@ -193,34 +225,36 @@ def angle_diff(a, b):
 # ----------------------------------------------------------------------------- timing
 
 
-def time_batch(model, paths, chunk, repeats, budget_s):
-    """(compile s, first call s, warm times list) for synthesize_batch on ``paths``.
+def time_batch(model, M32, paths, chunk, repeats, budget_s):
+    """locojax and numpy on the same ``paths``, warm runs interleaved.
 
-    Compile time is measured directly (ahead-of-time lower + compile of the same jitted
-    function synthesize_batch calls), since "first call minus warm median" drowns in the
-    noise of 100 s runs on a shared machine.
+    Returns (locojax first call s, locojax warm times, numpy first call s, numpy warm times).
     """
     p = jnp.asarray(paths, jnp.float32)
-    cast = jax.tree_util.tree_map(lambda a: a.astype(jnp.float32) if eqx.is_inexact_array(a) else a, model)
-    t0 = time.perf_counter()
-    _batch_jit.lower(cast, p, chunk).compile()
-    compile_s = time.perf_counter() - t0
+    p_np = np.asarray(paths, np.float32)
     t0 = time.perf_counter()
     jax.block_until_ready(synthesize_batch(model, p, dtype=jnp.float32, chunk=chunk))
-    first = time.perf_counter() - t0
-    warm = []
+    lj_first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    numpy_synthesize(M32, p_np, chunk)
+    np_first = time.perf_counter() - t0
+    lj, nps = [], []
     start = time.perf_counter()
-    while len(warm) < repeats and (len(warm) < 2 or time.perf_counter() - start < budget_s):
+    while len(lj) < repeats and (len(lj) < 2 or time.perf_counter() - start < budget_s):
         t0 = time.perf_counter()
         out = synthesize_batch(model, p, dtype=jnp.float32, chunk=chunk)
         jax.block_until_ready(out)
-        warm.append(time.perf_counter() - t0)
+        lj.append(time.perf_counter() - t0)
         del out
-    return compile_s, first, warm
+        t0 = time.perf_counter()
+        out = numpy_synthesize(M32, p_np, chunk)
+        nps.append(time.perf_counter() - t0)
+        del out
+    return lj_first, lj, np_first, nps
 
 
 def time_bare_rollout(model, batch, frames, repeats):
-    """The issue's reference: the 5-chain cascade alone, vmapped over ``batch`` inputs."""
+    """The 5-chain cascade alone (locojax.simulate), vmapped over ``batch`` inputs."""
     cas = chain_cascade(model.chains, model.neck_columns, model.preset, 3 + 2 * model.preset.harmonics)
     cas = jax.tree_util.tree_map(lambda a: a.astype(jnp.float32) if eqx.is_inexact_array(a) else a, cas)
     w = jnp.asarray(np.random.default_rng(0).standard_normal((batch, frames, cas.ninputs)), jnp.float32)
@@ -241,73 +275,68 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024, 8192])
     ap.add_argument("--frames", type=int, default=1200, help="frames per path (1200 = 10 s at 120 Hz)")
-    ap.add_argument("--chunk", type=int, default=128, help="synthesize_batch chunk for batches larger than this")
-    ap.add_argument("--numpy-chars", type=int, default=3, help="characters timed with the numpy loop")
-    ap.add_argument("--repeats", type=int, default=5, help="warm runs per batch (at most)")
-    ap.add_argument("--budget", type=float, default=60.0, help="seconds of warm runs per batch (at least 2 runs)")
+    ap.add_argument("--chunk", type=int, default=128, help="chunk (paths) for batches larger than this, both sides")
+    ap.add_argument("--repeats", type=int, default=5, help="warm runs per batch and side (at most)")
+    ap.add_argument("--budget", type=float, default=60.0, help="seconds of warm runs per batch (at least 2 rounds)")
+    ap.add_argument("--cores", default="0", help="CPU ids to pin to, comma list, or 'all' (default 0)")
     args = ap.parse_args(argv)
 
     print(
-        f"# locojax {locojax.__version__}, jax {jax.__version__}, jaxlib {jax.lib.__version__ if hasattr(jax.lib, '__version__') else '?'}, "
-        f"numpy {np.__version__}, equinox {eqx.__version__}, python {platform.python_version()}"
+        _bench.header(
+            "Full-body synthesis throughput: locojax synthesize_batch beside vectorised numpy, float32",
+            ["jax", "jaxlib", "equinox", "numpy"],
+            [f"locojax {locojax.__version__}, jax devices {jax.devices()}",
+             "numpy peer: batch- and time-vectorised except the three state recursions; same dtype, chunks and core(s)"],
+        )
     )
-    cpu = next((ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name")), "?")
-    print(f"# {platform.machine()} {cpu}, {os.cpu_count()} cores, jax devices {jax.devices()}, load avg {os.getloadavg()}")
 
-    # -- correctness: numpy loop == synthesize_batch in float64 on one path
+    # -- correctness: numpy == synthesize_batch in float64 on a few paths
     with jax.enable_x64(True):
         model64 = load_pretrained()
-        M = numpy_model(model64)
-        paths = make_paths(model64, max(max(args.batches), args.numpy_chars), args.frames)
-        ref = jax.tree_util.tree_map(np.asarray, synthesize_batch(model64, paths[:1], dtype=jnp.float64))
-    full, pelvis, chains = numpy_character(M, paths[0])
+        paths = make_paths(model64, max(max(args.batches), 4), args.frames)
+        check = paths[np.linspace(0, paths.shape[0] - 1, 4).round().astype(int)]
+        ref = jax.tree_util.tree_map(np.asarray, synthesize_batch(model64, check, dtype=jnp.float64))
+        M64 = numpy_model(model64, np.float64)
+        M32 = numpy_model(model64, np.float32)
+    full, pelvis, chains = numpy_batch(M64, check)
     dev = {
-        "path m": np.abs(full - ref[0][0]).max(),
-        "pelvis deg": angle_diff(pelvis, ref[1][0]).max(),
-        "chains deg": max(angle_diff(c, r[0]).max() for c, r in zip(chains, ref[2])),
+        "path m": np.abs(full - ref[0]).max(),
+        "pelvis deg": angle_diff(pelvis, ref[1]).max(),
+        "chains deg": max(angle_diff(c, r).max() for c, r in zip(chains, ref[2])),
     }
-    print(f"\n# numpy loop vs synthesize_batch (float64, one path of {args.frames} frames), max |difference|: "
+    print(f"\n# numpy vs synthesize_batch (float64, {check.shape[0]} paths of {args.frames} frames), max |difference|: "
           + ", ".join(f"{k} {v:.2e}" for k, v in dev.items()))
     if max(dev.values()) > 1e-6:
-        raise SystemExit("numpy loop and synthesize_batch disagree: the comparison would not be honest")
+        raise SystemExit("numpy peer and synthesize_batch disagree: the comparison would not be honest")
 
     model = load_pretrained()  # x64 off: float32 end to end
+    _, _, chains32 = numpy_batch(M32, check.astype(np.float32))
+    out32 = jax.tree_util.tree_map(np.asarray, synthesize_batch(model, check, dtype=jnp.float32))
+    print("# float32 vs the float64 reference, chains max |difference| deg: "
+          f"locojax {max(angle_diff(a, r).max() for a, r in zip(out32[2], ref[2])):.2e}, "
+          f"numpy {max(angle_diff(a, r).max() for a, r in zip(chains32, ref[2])):.2e}")
 
-    # -- numpy peer timing
-    ts = []
-    for b in range(args.numpy_chars):
-        t0 = time.perf_counter()
-        numpy_character(M, paths[b])
-        ts.append(time.perf_counter() - t0)
-    np_rate = args.frames / statistics.median(ts)
-
-    print(f"\n## Full-body synthesis, {args.frames} frames per path (char-frames/s; warm medians)\n")
-    print("| implementation | batch | chunk | compile s | first call s | warm median s (runs) | char-frames/s | vs numpy | peak RSS GiB |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    print(f"| numpy per-frame loop (float64) | 1 | - | - | - | {statistics.median(ts):.3f} ({len(ts)} chars) | {np_rate:.3g} | 1 | {rss_gib():.2f} |")
-    first, warm = time_bare_rollout(model, 64, args.frames, args.repeats)
-    med = statistics.median(warm)
-    print(
-        f"| bare 5-chain cascade rollout f32 (issue's reference) | 64 | - | {first - med:.1f} | {first:.2f} | {med:.4g} ({len(warm)}) | "
-        f"{64 * args.frames / med:.3g} | {64 * args.frames / med / np_rate:.3g} | {rss_gib():.2f} |"
-    )
+    print(f"\n## Full-body synthesis, {args.frames} frames per path (char-frames/s; warm medians, interleaved)\n")
+    print("| batch | chunk | locojax compile s | locojax first s | locojax warm s (runs) | locojax char-frames/s | "
+          "numpy warm s (runs) | numpy char-frames/s | locojax / numpy | peak RSS GiB |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     n_all = paths.shape[0]
     for B in args.batches:
         sel = paths[np.linspace(0, n_all - 1, B).round().astype(int)]  # spread of arc angles
         chunk = args.chunk if B > args.chunk else None
-        compile_s, first, warm = time_batch(model, sel, chunk, args.repeats, args.budget)
-        med = statistics.median(warm)
-        rate = B * args.frames / med
+        lj_first, lj, np_first, nps = time_batch(model, M32, sel, chunk, args.repeats, args.budget)
+        lm, nm = statistics.median(lj), statistics.median(nps)
+        lr, nr = B * args.frames / lm, B * args.frames / nm
         print(
-            f"| locojax synthesize_batch f32 | {B} | {chunk or '-'} | {compile_s:.1f} | {first:.3g} | {med:.4g} ({len(warm)}) | "
-            f"{rate:.3g} | {rate / np_rate:.3g} | {rss_gib():.2f} |",
+            f"| {B} | {chunk or '-'} | {max(lj_first - lm, 0.0):.1f} | {lj_first:.3g} | {lm:.4g} ({len(lj)}) | {lr:.3g} | "
+            f"{nm:.4g} ({len(nps)}) | {nr:.3g} | {lr / nr:.2f}x | {rss_gib():.2f} |",
             flush=True,
         )
-    # after the timings, so that batch 1's compile time is not hidden by this call
-    out32 = jax.tree_util.tree_map(np.asarray, synthesize_batch(model, paths[:1], dtype=jnp.float32))
-    d32 = max(angle_diff(a, r[0]).max() for a, r in zip(out32[2], ref[2]))
-    print(f"\n# float32 synthesize_batch vs the float64 run, same path: chains max |difference| {d32:.2e} deg")
-    print(f"# load avg at end {os.getloadavg()}")
+    first, warm = time_bare_rollout(model, 64, args.frames, args.repeats)
+    med = statistics.median(warm)
+    print(f"\n# bare 5-chain cascade rollout (locojax.simulate, vmapped), float32, batch 64: "
+          f"{64 * args.frames / med:.3g} char-frames/s (warm median of {len(warm)}, first call {first:.2f} s)")
+    print(f"# load avg at end {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 
 if __name__ == "__main__":
