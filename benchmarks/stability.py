@@ -544,6 +544,7 @@ def main():
             print(f"first call of {name} at this shape: {time.perf_counter() - t:.2f} s")
         for r in bounds:
             times = {name: [[] for _ in probs] for name in methods}
+            solver_s = {name: [[] for _ in probs] for name in methods}
             out = {name: [None] * len(probs) for name in methods}
             for _ in range(a.repeats):
                 for k, (X, Y) in enumerate(probs):
@@ -551,6 +552,7 @@ def main():
                         t = time.perf_counter()
                         out[name][k] = fn(X, Y, r)
                         times[name][k].append(time.perf_counter() - t)
+                        solver_s[name][k].append(out[name][k][1].get("solver_s", np.nan))
 
             def increase(A, X, Y):
                 A_ls = np.linalg.lstsq(X, Y, rcond=None)[0]
@@ -567,7 +569,8 @@ def main():
                 if "capped" in info[0]:
                     note = f"cap hit on {sum(i['capped'] for i in info)}/{len(info)}"
                 if "solver_s" in info[0]:
-                    note = f"Clarabel's own solve time median {1e3 * np.median([i['solver_s'] for i in info]):.1f} ms"
+                    own = np.median([np.median(v) for v in solver_s[name]])
+                    note = f"Clarabel's own solve time, median {1e3 * own:.1f} ms"
                 rows.append((name, np.median(incs), np.max(incs), np.median(tm), np.min(tm), np.max(tm),
                              max(rho(o[0]) for o in out[name]), its, note))
             t_loco = rows[0][3]
