@@ -20,7 +20,7 @@ Threads: pinned with ``os.sched_setaffinity`` to ``--cores`` (default CPU 0); on
 ``XLA_FLAGS=--xla_cpu_multi_thread_eigen=false``.
 
     python benchmarks/locomotion.py [--data DIR] [--presets paper heading] [--refine] [--stability] [--ceiling]
-        [--no-subject16] [--cores 0]
+        [--no-subject16] [--no-loo] [--cores 0]
 
 ``--stability`` also identifies every fold without the stability constraint and reports
 which chain models came out with spectral radius above the bound, and the held-out VAF
@@ -205,6 +205,7 @@ def main(argv=None):
     ap.add_argument("--stability", action="store_true", help="also identify without the stability constraint")
     ap.add_argument("--ceiling", action="store_true", help="also report the static stride-phase regression ceiling")
     ap.add_argument("--no-subject16", action="store_true", help="skip the scores on subject 16")
+    ap.add_argument("--no-loo", action="store_true", help="skip the leave-one-out table")
     ap.add_argument("--cores", default="0", help="CPU ids to pin to, comma list, or 'all' (default 0)")
     ap.add_argument("--time-cold", default=None, help=argparse.SUPPRESS)  # internal: one cold identification
     args = ap.parse_args(argv)
@@ -224,7 +225,7 @@ def main(argv=None):
     print("\n## Leave-one-out over subject 07 (VAF %, total-variance form; x0 from the first 0.5 s)\n")
     print("| preset | refine | mean VAF | S1 | S2 | S3 | S4 | S5 | foot skate (rec.) | path error m | stable |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for preset, refine in variants:
+    for preset, refine in [] if args.no_loo else variants:
         rows = loo(motions, names, preset, refine)
         results = [r for _, r in rows]
         print(table_row(preset.name, refine, results))
