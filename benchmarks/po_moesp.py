@@ -47,11 +47,6 @@ import numpy as np  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-# Synchronous CPU dispatch: every timed call is waited on anyway, and with asynchronous
-# dispatch this script twice hung in jaxlib's CPU runtime (main thread in
-# BlockUntilReady, every worker idle) on a heavily loaded machine.
-jax.config.update("jax_cpu_enable_async_dispatch", False)
-
 import locojax  # noqa: E402
 from locojax.metrics import vaf  # noqa: E402
 
