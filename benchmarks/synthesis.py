@@ -87,8 +87,11 @@ def euler_orders(model) -> tuple:
 def numpy_model(model, dtype) -> dict:
     """The model's matrices as numpy arrays of ``dtype`` (call with x64 enabled)."""
     pre = model.preset
-    if pre.pelvis_frame != "heading":
-        raise ValueError("the numpy peer implements the heading preset (the pretrained model's) only")
+    if not hasattr(model, "oscillation") or pre.pelvis_frame != "heading":
+        raise SystemExit(
+            "the numpy peer implements models with an identified oscillation block and the heading preset; "
+            f"this model (preset {pre.name!r}) synthesises its stride phase with a gait model the peer does not implement"
+        )
     width = 3 + 2 * pre.harmonics  # chain input: [PS exp-map (3); phase features (2H)]
     cas = chain_cascade(model.chains, model.neck_columns, pre, width)
     f = lambda a: np.asarray(a, dtype)  # noqa: E731
