@@ -90,7 +90,7 @@ def fake_model(monkeypatch):
     # a stand-in stepping at 60 Hz, so that --fps 60 needs no resampling
     model = types.SimpleNamespace(pelvis_height=0.9, walking_speed=1.5, fps=60.0)
     monkeypatch.setattr(loco, "load_pretrained", lambda: model, raising=False)
-    monkeypatch.setattr(loco, "synthesize", lambda m, path, fps: _motion_along(path, fps), raising=False)
+    monkeypatch.setattr(loco, "synthesize", lambda m, path, fps, cleanup=True: _motion_along(path, fps), raising=False)
     return model
 
 

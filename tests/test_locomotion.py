@@ -300,12 +300,17 @@ def test_real_path_synthesis_paper_example_2(cmu_dir, pretrained):
     other = read_amc(cmu_dir / "16" / "16_15.amc", cmu_dir / "16" / "16.asf")
     path = loco.real_path_from_motion(other, target_height=float(pretrained.pelvis_height))
     assert abs(path[:, 1].mean() - float(pretrained.pelvis_height)) < 1e-9  # rescaled to our pelvis height
-    motion = loco.synthesize(pretrained, path, real=True)
+    motion = loco.synthesize(pretrained, path, real=True, cleanup=False)
     assert motion.n_frames == path.shape[0]
     assert np.all(np.isfinite(motion.rotations))
     root = _metres(motion)
     # driven by the real path, the root *is* that path (zig-zag included)
     np.testing.assert_allclose(root, path, atol=1e-9)
+    # the foot-plant clean-up moves the root only within its bounds (lower, and aside)
+    opts = loco.FootplantOptions()
+    cleaned = _metres(loco.synthesize(pretrained, path, real=True))
+    assert np.all(cleaned[:, 1] <= path[:, 1] + 1e-9)
+    assert np.abs(cleaned - path).max() <= opts.max_root_drop + opts.max_root_shift + 1e-9
     _check_follows(root, path, loco.path_length(path))
     # the character moves its legs: left femur rotation varies over the walk
     femur = motion.rotations[:, pretrained.skeleton.index("lfemur")].reshape(-1, 9)
