@@ -9,8 +9,8 @@ Steps, for horizon s (block rows) and w_t = [u_t; y_t] (channels scaled to unit 
    lagged correlations without forming H (``_hankel.py``).
 2. Rows reordered to [U_f; U_p; Y_p; Y_f] (eq. 7) and G = L L^T by Cholesky. When G is
    not numerically positive definite (noise-free data, inputs that are not persistently
-   exciting, collinear channels) a semi-definite Cholesky gives rows that are (to ~10
-   digits) combinations of earlier rows a zero column of L, so that no direction fixed
+   exciting, collinear channels) a semi-definite Cholesky gives rows that lie within
+   ~3e-4 rad of the span of earlier rows a zero column of L, so that no direction fixed
    by rounding errors is projected out of the future outputs (``_semidefinite_cholesky``).
 3. SVD of [L42 L43] (future outputs against the instrument [U_p; Y_p], future inputs
    projected out): Gamma_s = U_n S_n^{1/2} (eq. 8-9); C = Gamma(1:p, :), A solves the
