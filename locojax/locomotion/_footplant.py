@@ -19,29 +19,37 @@ scaled by it and by the frame rate).
 
 The algorithm (`footplant_cleanup`), per leg ``(hip, knee, ankle, toe)``:
 
-1. **Contacts**, per joint: the toe while it is low and slow, the ankle while the whole
-   foot is flat (ankle and toe low) and the ankle slow (so toe-off, when the heel rises
-   about the planted toe, is a toe contact only): height above the joint's ground level (the lowest of its 5-frame
-   median heights within ``ground_window`` seconds: the CMU floor differs by up to ~5 cm
-   from step to step within one trial; or the ``ground_percentile`` percentile over the
-   walk) and horizontal speed (central differences). Hysteresis: a
-   joint enters contact below ``height_on`` *and* slower than ``speed_on``, and leaves
-   above ``height_off`` *or* faster than ``speed_off``; gaps shorter than ``min_gap`` are
-   closed and contacts shorter than ``min_contact`` dropped.
+1. **Contacts**, per joint: the toe while it is low and slow; the ankle while the whole
+   foot is flat (ankle and toe low) and the ankle slow, so the heel's roll at heel strike
+   and its rise at toe-off, when the ankle moves although the foot is down, are toe
+   contacts only. Height is above the joint's ground level: the lowest of its 5-frame
+   median heights within ``ground_window`` seconds (the CMU floor differs by up to ~5 cm
+   from step to step within one trial), or with ``ground_window=0`` the
+   ``ground_percentile`` percentile over the walk; speed is horizontal (central
+   differences). Hysteresis: a joint enters contact below ``height_on`` *and* slower than
+   ``speed_on``; it leaves above ``height_off``, faster than ``speed_off`` or once it has
+   risen ``lift_off`` above its lowest point in the contact. Gaps shorter than
+   ``min_gap`` are closed, contacts shorter than ``min_contact`` dropped.
 2. **One plant per contact**: the joint's mean position over the contact, each frame
-   weighted by ``1 / (1 + (v / plant_speed)^2)`` so the stillest frames count most
-   (segment ids from a cumulative sum of contact starts, ``jax.ops.segment_sum``). A toe contact that
-   overlaps an ankle contact is put on the sphere of the foot's length around that ankle
-   plant, so the two plants fit the rigid foot.
-3. **Targets**: the plant during contact; before and after it the displacement
+   weighted by ``1 / (1 + (v / plant_speed)^2)`` so the stillest frames count most, at
+   the lowest height of the contact (``plant_on_floor``: the foot rests on the floor);
+   segment ids come from a cumulative sum of contact starts (``jax.ops.segment_sum``).
+   A toe contact that overlaps an ankle contact is put on the sphere of the foot's length
+   around that ankle plant, so that the two plants fit the rigid foot.
+3. **Targets**: the toe's plant during its contact; before and after, the displacement
    ``plant - original`` fades out with a smoothstep over ``blend`` seconds (between two
    contacts closer than ``2 blend`` the two displacements are interpolated, the weights
-   summing to one). Where the toe is constrained and the ankle is not, the ankle target
-   is moved onto the sphere of the foot's length around the toe target (toe-off: the foot
-   pivots about the planted toe); where both are, the plants already fit the foot.
-   Contact frames whose ankle target the leg cannot reach even with the largest root
-   adjustment end the ankle contact there, and where the toe is then the only constraint
-   the toe contact (``trim_passes`` rounds of trimming and re-planting).
+   summing to one). Without an ankle constraint the foot hangs from that toe target with
+   its original orientation (the heel rises at toe-off as in the original, about the
+   planted toe); the ankle's plant blends in and out around that the same way. Where the
+   toe is planted and the ankle is not, the ankle is kept on the sphere of the foot's
+   length around the toe and within the leg's reach (the circle where the two spheres
+   meet): the heel rises further rather than the toe sliding.
+   Ankle-contact frames the leg cannot reach without root help end the ankle contact
+   where the toe is planted too (the heel rises: a walker's heel comes up when the
+   straight stance leg can no longer reach it), and wherever even the largest root
+   adjustment does not reach; toe-only frames that cannot be reached end the toe contact
+   (``trim_passes`` rounds of trimming and re-planting).
 4. **Root adjustment**: a leg may stretch to ``max_extension`` of thigh + shin (or as far
    as the original motion stretched it in that frame, if further). Beyond that the root
    is lowered (at most ``max_root_drop``), then shifted horizontally toward the target
@@ -50,8 +58,9 @@ The algorithm (`footplant_cleanup`), per leg ``(hip, knee, ankle, toe)``:
    seconds), so the smoothed adjustment is never less than needed and changes at most by
    ``max / (root_smooth fps)`` per frame.
 5. **Analytic two-bone IK**: the knee rotates about the leg-plane normal (its hinge; a
-   hinge axis estimated from the whole walk when the leg is straight) to give the
-   hip-ankle distance, the hip rotates minimally to aim the ankle at the target and then
+   hinge axis estimated from the whole walk when the leg is straight; knees bend forward
+   about it, so a hyperextended knee, which synthesis sometimes gives, comes out mirrored
+   to the same flexion) to give the hip-ankle distance, the hip rotates minimally to aim the ankle at the target and then
    about the hip-target axis to put the knee back in the plane of the original knee (the
    pole), faded out for nearly straight legs where that plane is undefined. The ankle's
    local rotation then keeps the foot's original world orientation, turned (with the toe
@@ -104,8 +113,13 @@ class FootplantOptions(NamedTuple):
     #: a contact's plant is its mean position, each frame weighted by 1 / (1 + (v / this)^2)
     #: with v its speed (m/s): the stillest frames count most
     plant_speed: float = 0.1
-    #: the plant displacement fades in and out over this long (s)
-    blend: float = 0.1
+    #: the plant's height is the lowest of the contact (the foot rests on the floor; else
+    #: the weighted mean height)
+    plant_on_floor: bool = True
+    #: the plant displacement fades in and out over this long (s); shorter leaves fewer
+    #: frames in which a low foot moves (measured: 0.1 s gives more foot skate than 0.06 s
+    #: on every trial tried), at the price of faster foot motion around contacts
+    blend: float = 0.06
     #: legs may stretch to this fraction of thigh + shin (or as far as the original did)
     max_extension: float = 0.98
     #: largest lowering of the root (m)
@@ -136,6 +150,8 @@ class FootplantOptions(NamedTuple):
             raise ValueError(f"footplant option ground_percentile must be in [0, 100], got {self.ground_percentile}")
         if self.max_extension > 1:
             raise ValueError(f"footplant option max_extension must be at most 1 (of thigh + shin), got {self.max_extension}")
+        if not isinstance(self.plant_on_floor, bool):
+            raise ValueError(f"footplant option plant_on_floor must be True or False, got {self.plant_on_floor!r}")
         if isinstance(self.trim_passes, bool) or not isinstance(self.trim_passes, int) or self.trim_passes < 0:
             raise ValueError(f"footplant option trim_passes must be a non-negative int, got {self.trim_passes!r}")
         return self
@@ -355,9 +371,9 @@ def detect_contacts(feet, fps: float, metres_per_unit: float = 1.0, options: Foo
 # --------------------------------------------------------------------------- plants and targets
 
 
-def _plants(c, x, weight):
+def _plants(c, x, weight, floor: bool):
     """Weighted mean position of each contact: (segments T + 1, 3), and each frame's segment
-    id (T for none)."""
+    id (T for none); with ``floor`` the plant's height is the lowest of the contact."""
     T = c.shape[0]
     prev = jnp.concatenate([jnp.zeros((1,), bool), c[:-1]])
     sid = jnp.cumsum((c & ~prev).astype(jnp.int32)) - 1
@@ -365,7 +381,11 @@ def _plants(c, x, weight):
     cf = c.astype(x.dtype) * weight
     n = jax.ops.segment_sum(cf, sid, num_segments=T + 1)
     s = jax.ops.segment_sum(x * cf[:, None], sid, num_segments=T + 1)
-    return s / jnp.maximum(n, 1e-6)[:, None], sid
+    p = s / jnp.maximum(n, 1e-30)[:, None]
+    if floor:
+        low = jax.ops.segment_min(jnp.where(c, x[:, 1], jnp.inf), sid, num_segments=T + 1)
+        p = p.at[:, 1].set(jnp.where(jnp.isfinite(low), low, p[:, 1]))
+    return p, sid
 
 
 def _blend(c, disp, frames: int):
@@ -406,12 +426,12 @@ def _onto_reach(a, t, hip, foot_len, radius):
     return jnp.where((_sq(a - hip) > radius**2)[:, None], p, a)
 
 
-def _leg_targets(ca, ct, xa, xt, wa, wt, hip, radius, foot_len, foot_len_t, frames):
+def _leg_targets(ca, ct, xa, xt, wa, wt, hip, radius, foot_len, foot_len_t, frames, floor):
     """Ankle target, toe target and the ankle and toe weights of one leg (see the module
     docstring); ``wa``, ``wt`` weigh each frame in the mean that gives the plant."""
     T = ca.shape[0]
-    pa, sa = _plants(ca, xa, wa)
-    pt, st = _plants(ct, xt, wt)
+    pa, sa = _plants(ca, xa, wa, floor)
+    pt, st = _plants(ct, xt, wt, floor)
     # a toe contact overlapping an ankle contact: put its plant at the foot's length from it
     aseg = jax.ops.segment_max(jnp.where(ca & ct, sa, -1), st, num_segments=T + 1)
     has = aseg >= 0
@@ -632,7 +652,9 @@ def footplant_cleanup(
     v = _speed(lax.stop_gradient(jnp.stack([ankle, toe], axis=2)) * metres_per_unit, fps)  # (T, legs, 2)
     still = 1.0 / (1.0 + (v / o.plant_speed) ** 2)
     plan = jax.vmap(
-        lambda ca, ct, xa, xt, wa, wt, h, r, fl, flt: _leg_targets(ca, ct, xa, xt, wa, wt, h, r, fl, flt, frames),
+        lambda ca, ct, xa, xt, wa, wt, h, r, fl, flt: _leg_targets(
+            ca, ct, xa, xt, wa, wt, h, r, fl, flt, frames, o.plant_on_floor
+        ),
         in_axes=(1, 1, 1, 1, 1, 1, 1, 1, 0, 1),
         out_axes=1,
     )
