@@ -40,6 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._checks import warn_constant_outputs
 from ._hankel import (
     TRACE_COUNT,
     bucket_length,
@@ -550,6 +551,7 @@ def po_moesp(
                 raise ValueError(f"po_moesp: u{where} contains NaN or inf; clean or interpolate the input")
             if not bool(fy):
                 raise ValueError(f"po_moesp: y{where} contains NaN or inf; clean or interpolate the output")
+        warn_constant_outputs(ys)
     xp = jnp if traced else np  # tiny arrays: host numpy avoids dispatching eager kernels
     if scale:
         total = float(sum(lengths))

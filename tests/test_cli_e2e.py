@@ -130,7 +130,7 @@ def test_demo_data_dir_without_trials_is_one_line(tmp_path):
     result = _run(["demo", "--data", str(tmp_path), "--out-dir", str(tmp_path)])
     assert result.exit_code == 1
     lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("locojax: error: ") and "07" in lines[0]
+    assert len(lines) == 1 and lines[0].startswith("locojax: error: ") and "'16' folder" in lines[0]
     assert list(tmp_path.iterdir()) == []
 
 

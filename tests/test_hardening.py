@@ -527,3 +527,13 @@ def test_vmapped_batch_runs_without_the_xla_flag():
         out = subprocess.run([sys.executable, "-c", _STRESS], env=env, capture_output=True, text=True, timeout=300)
         assert out.returncode == 0, out.stderr[-2000:]
         assert out.stdout.strip() == "done"
+
+
+def test_po_moesp_warns_on_a_constant_output_channel():
+    import locojax
+
+    rng = np.random.default_rng(1)
+    u = rng.standard_normal((300, 1))
+    y = np.concatenate([np.convolve(u[:, 0], [1.0, 0.5, 0.25])[:300, None], np.full((300, 1), 3.0)], axis=1)
+    with pytest.warns(UserWarning, match="channel 1 is constant"):
+        locojax.po_moesp([u], [y], order=2, horizon=5)
