@@ -112,7 +112,7 @@ def test_synthesize_writes_bvh_and_gif(tmp_path, fake_model):
 
 @pytest.mark.parametrize("exc, code, words", [(ValueError("bad model"), 1, "bad model"), (TypeError("oops"), 3, "internal error")])
 def test_failure_midway_leaves_no_output(tmp_path, fake_model, monkeypatch, exc, code, words):
-    def broken(model, path, fps):
+    def broken(model, path, fps, cleanup=True):
         raise exc
 
     monkeypatch.setattr(loco, "synthesize", broken)

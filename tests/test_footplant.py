@@ -38,9 +38,9 @@ def model():
 
 @pytest.fixture(scope="module")
 def walk(model):
-    """A synthesised walk on an artificial path (it glides: today's gait is too slow)."""
+    """A synthesised walk on an artificial path, before clean-up."""
     path = loco.path_from_spec("line 6", speed=float(model.walking_speed), fps=model.fps, height=float(model.pelvis_height))
-    return loco.synthesize(model, path[:T])
+    return loco.synthesize(model, path[:T], cleanup=False)
 
 
 @pytest.fixture(scope="module")
@@ -210,7 +210,7 @@ def test_driven_synthesis_skate_drops(model, cmu_dir):
     """The model driven along a recorded pelvis path steps at the right cadence but slides."""
     rec = read_amc(cmu_dir / "07" / "07_01.amc", cmu_dir / "07" / "07.asf")
     path = loco.real_path_from_motion(rec, target_height=float(model.pelvis_height))
-    walk = loco.synthesize(model, path, real=True)
+    walk = loco.synthesize(model, path, real=True, cleanup=False)
     out = clean_footplants(walk)
     before, after = loco.foot_skate(walk), loco.foot_skate(out)
     assert after < 0.6 * before, (before, after)

@@ -301,7 +301,7 @@ def test_evaluate_reports_synthesis_beside_the_recording(cmu_dir):
     row = res["trials"][0]["synthesis"]
     assert set(row) == {k + s for k in SYNTHESIS_GAIT_KEYS for s in ("", "_recorded")}
     rec = gait_statistics(trial)
-    art = gait_statistics(synthesize(model, trial_signals(trial, model.spec).main))
+    art = gait_statistics(synthesize(model, trial_signals(trial, model.spec).main, cleanup=False))
     for k in SYNTHESIS_GAIT_KEYS:
         assert row[k + "_recorded"] == getattr(rec, k)
         assert row[k] == pytest.approx(getattr(art, k), rel=1e-6, abs=1e-9)

@@ -67,7 +67,7 @@ def fake_model(monkeypatch):
     """A stand-in model at 60 Hz; ``calls`` counts the syntheses that started."""
     model = types.SimpleNamespace(pelvis_height=0.9, walking_speed=1.5, fps=60.0, calls=[])
 
-    def synthesize(m, path, fps):
+    def synthesize(m, path, fps, cleanup=True):
         model.calls.append(path.shape)
         return _motion_along(path, fps)
 

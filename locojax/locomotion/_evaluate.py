@@ -73,7 +73,8 @@ def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: 
 
     ``synthesis`` (per trial, and averaged over trials in the top-level entry) is what
     the model does when it walks the trial's main path as an artificial path (the same
-    walk as ``path_error``), measured with `gait_statistics` beside the recording
+    walk as ``path_error``, at the trial's own speeds and without the foot-plant
+    clean-up, so its foot skate is the model's own), measured with `gait_statistics` beside the recording
     measured the same way (``*_recorded``; all frames of both): ``speed`` (m/s, median
     of the 1 s low-passed root path), ``cadence`` (steps/min, dominant 0.4-1.6 Hz
     frequency of the toes' separation along the walking direction, times 120),
