@@ -9,18 +9,13 @@ from click.testing import CliRunner
 import locojax.locomotion as loco
 from locojax._atomic import atomic_path, atomic_write
 from locojax.cli import cli, main
+from _cli_helpers import one_error_line, motion_along
 
 
 def _run(args, env=None):
     return CliRunner().invoke(cli, args, env=env or {"LOCOJAX_DEBUG": ""})
 
 
-def _one_error_line(result):
-    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("locojax: error: ")
-    assert "Traceback" not in result.output
-    return lines[0]
 
 
 @pytest.mark.parametrize(
@@ -63,26 +58,10 @@ def test_bad_input_gives_one_line(tmp_path, monkeypatch, args, words):
     args = [a.replace("OUT", str(tmp_path)) for a in args]
     result = _run(args)
     assert result.exit_code != 0
-    assert words in _one_error_line(result)
+    assert words in one_error_line(result)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.c3d"]  # nothing written
 
 
-def _motion_along(path, fps):
-    from locojax.io import Motion, Skeleton
-
-    skel = Skeleton(
-        names=("Hips", "Spine"),
-        parents=(-1, 0),
-        offsets=np.array([[0.0, 0.0, 0.0], [0.0, 0.5, 0.0]]),
-        channels=(("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation"),
-                  ("Zrotation", "Yrotation", "Xrotation")),
-        end_sites={1: np.array([0.0, 0.3, 0.0])},
-        metres_per_unit=1.0,
-    )
-    n = path.shape[0]
-    tr = np.zeros((n, 2, 3))
-    tr[:, 0], tr[:, 1] = path, [0.0, 0.5, 0.0]
-    return Motion(skel, 1.0 / fps, np.broadcast_to(np.eye(3), (n, 2, 3, 3)).copy(), tr)
 
 
 @pytest.fixture
@@ -90,7 +69,7 @@ def fake_model(monkeypatch):
     # a stand-in stepping at 60 Hz, so that --fps 60 needs no resampling
     model = types.SimpleNamespace(pelvis_height=0.9, walking_speed=1.5, fps=60.0)
     monkeypatch.setattr(loco, "load_pretrained", lambda: model, raising=False)
-    monkeypatch.setattr(loco, "synthesize", lambda m, path, fps, cleanup=True: _motion_along(path, fps), raising=False)
+    monkeypatch.setattr(loco, "synthesize", lambda m, path, fps, cleanup=True: motion_along(path, fps), raising=False)
     return model
 
 
@@ -118,7 +97,7 @@ def test_failure_midway_leaves_no_output(tmp_path, fake_model, monkeypatch, exc,
     monkeypatch.setattr(loco, "synthesize", broken)
     result = _run(["synthesize", "--path", "line 2", "--out", str(tmp_path / "w.bvh"), "--gif", str(tmp_path / "w.gif")])
     assert result.exit_code == code
-    assert words in _one_error_line(result)
+    assert words in one_error_line(result)
     assert list(tmp_path.iterdir()) == []
 
 

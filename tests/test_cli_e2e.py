@@ -8,7 +8,6 @@ root path) and the GIF with Pillow (an independent decoder).
 import json
 import math
 
-import jax
 import numpy as np
 import pytest
 from click.testing import CliRunner

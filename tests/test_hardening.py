@@ -22,6 +22,7 @@ import locojax
 import locojax.locomotion as loco
 from locojax.cli import cli
 from locojax.locomotion._paths import PathSpecError, parse_path_spec, path_from_spec
+from _cli_helpers import one_error_line, motion_along
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 
@@ -36,30 +37,8 @@ def _run(args, env=None):
     return CliRunner().invoke(cli, args, env=env or {"LOCOJAX_DEBUG": ""})
 
 
-def _one_error_line(result):
-    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("locojax: error: ")
-    assert "Traceback" not in result.output
-    return lines[0]
 
 
-def _motion_along(path, fps):
-    from locojax.io import Motion, Skeleton
-
-    skel = Skeleton(
-        names=("Hips", "Spine"),
-        parents=(-1, 0),
-        offsets=np.array([[0.0, 0.0, 0.0], [0.0, 0.5, 0.0]]),
-        channels=(("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation"),
-                  ("Zrotation", "Yrotation", "Xrotation")),
-        end_sites={1: np.array([0.0, 0.3, 0.0])},
-        metres_per_unit=1.0,
-    )
-    n = path.shape[0]
-    tr = np.zeros((n, 2, 3))
-    tr[:, 0], tr[:, 1] = path, [0.0, 0.5, 0.0]
-    return Motion(skel, 1.0 / fps, np.broadcast_to(np.eye(3), (n, 2, 3, 3)).copy(), tr)
 
 
 @pytest.fixture
@@ -69,7 +48,7 @@ def fake_model(monkeypatch):
 
     def synthesize(m, path, fps, cleanup=True):
         model.calls.append(path.shape)
-        return _motion_along(path, fps)
+        return motion_along(path, fps)
 
     monkeypatch.setattr(loco, "load_pretrained", lambda: model, raising=False)
     monkeypatch.setattr(loco, "synthesize", synthesize, raising=False)
@@ -116,7 +95,7 @@ def test_polyline_and_bezier_api_are_bounded():
 def test_cli_refuses_unbounded_work(tmp_path, fake_model, args, words):
     result = _run(["synthesize", *args, "--out", str(tmp_path / "w.bvh")])
     assert result.exit_code == 1
-    line = _one_error_line(result)
+    line = one_error_line(result)
     assert words in line and str(_limits().MAX_SYNTHESIS_FRAMES) in line
     assert fake_model.calls == []  # nothing synthesised
     assert list(tmp_path.iterdir()) == []
@@ -134,7 +113,7 @@ def test_bvh_frames_written_in_blocks(tmp_path, monkeypatch):
 
     n = 50
     path = np.stack([np.zeros(n), np.full(n, 0.9), np.linspace(0, 2, n)], axis=1)
-    motion = _motion_along(path, 60.0)
+    motion = motion_along(path, 60.0)
     write_bvh(tmp_path / "one.bvh", motion)
     monkeypatch.setattr(_bvh, "_ROWS_PER_WRITE", 7)  # 8 blocks, the last one short
     write_bvh(tmp_path / "blocks.bvh", motion)
@@ -157,7 +136,7 @@ def test_unwritable_destination_fails_first_and_names_it(tmp_path, fake_model, m
     out = tmp_path / "w.bvh"
     result = _run(["synthesize", "--path", "line 2", "--out", str(out)])
     assert result.exit_code == 1
-    line = _one_error_line(result)
+    line = one_error_line(result)
     assert str(out) in line and "Permission denied" in line and ".probe" not in line
     assert fake_model.calls == []
 
@@ -172,7 +151,7 @@ def test_read_only_directory_fails_first(tmp_path, fake_model):
     finally:
         ro.chmod(0o700)
     assert result.exit_code == 1
-    assert str(ro / "w.bvh") in _one_error_line(result)
+    assert str(ro / "w.bvh") in one_error_line(result)
     assert fake_model.calls == []
 
 
@@ -338,7 +317,7 @@ def test_cli_never_reports_nan_metrics(tmp_path, monkeypatch):
     for extra in ([], ["--json"]):
         result = _run(["evaluate", "x.bvh", *extra])
         assert result.exit_code == 1
-        line = _one_error_line(result)
+        line = one_error_line(result)
         assert "mean_vaf" in line and "chains.S1" in line and "S2" not in line
         assert result.stdout == ""
 
@@ -367,7 +346,7 @@ def test_model_checksum_refuses_a_flipped_bit(tmp_path):
         with pytest.raises(ValueError, match="corrupt.*checksum"):
             loco.LocomotionModel.load(tmp_path / "bad.model")
     result = _run(["synthesize", "--model", str(tmp_path / "bad.model"), "--path", "line 2", "--out", str(tmp_path / "w.bvh")])
-    assert result.exit_code == 1 and "checksum" in _one_error_line(result)
+    assert result.exit_code == 1 and "checksum" in one_error_line(result)
 
 
 def test_files_without_checksum_still_load(tmp_path):
@@ -445,7 +424,7 @@ def test_ascii_numbers_still_parse(token, value):
 def test_gif_suffix_is_checked_first(tmp_path, fake_model):
     result = _run(["synthesize", "--path", "line 2", "--out", str(tmp_path / "w.bvh"), "--gif", str(tmp_path / "x.txt")])
     assert result.exit_code == 1
-    assert "x.txt" in _one_error_line(result) and ".gif" in _one_error_line(result)
+    assert "x.txt" in one_error_line(result) and ".gif" in one_error_line(result)
     assert fake_model.calls == [] and list(tmp_path.iterdir()) == []
 
 

@@ -9,7 +9,6 @@ Cost: the pretrained model is used wherever identification is not under test; on
 session-scoped identification (heading preset, 3 subject-07 trials) serves the rest.
 """
 
-import contextlib
 import json
 import math
 import os

@@ -22,6 +22,7 @@ from locojax.io import Motion, Skeleton, read_bvh
 from locojax.viewer import scene_data, write_html
 
 from _chromium import Browser, find_browser
+from _cli_helpers import one_error_line
 
 RGB_TOLERANCE = 40  # max |pixel - colour| (per channel) that counts as the walk's colour
 
@@ -297,11 +298,6 @@ def _run(args):
     return CliRunner().invoke(cli, args, env={"LOCOJAX_DEBUG": ""})
 
 
-def _one_error_line(result) -> str:
-    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("locojax: error: ") and "Traceback" not in result.output
-    return lines[0]
 
 
 def test_view_help():
@@ -359,7 +355,7 @@ def test_view_bad_input_is_one_line(cmu_dir, tmp_path, files, extra, words):
     out = [] if "--out" in extra else ["--out", str(tmp_path / "w.html")]
     result = _run(["view", *args, *extra, *out])
     assert result.exit_code != 0
-    assert words in _one_error_line(result)
+    assert words in one_error_line(result)
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # no page, no temporary file
 
 
@@ -414,5 +410,5 @@ def test_synthesize_failure_leaves_no_page(tmp_path, fake_model, monkeypatch):
     result = _run(["synthesize", "--path", "line 2", "--fps", "60", "--out", str(tmp_path / "w.bvh"),
                    "--gif", str(tmp_path / "w.gif"), "--html", str(tmp_path / "w.html")])
     assert result.exit_code == 1
-    assert "GIF failed" in _one_error_line(result)
+    assert "GIF failed" in one_error_line(result)
     assert list(tmp_path.iterdir()) == []
