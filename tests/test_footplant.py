@@ -1,4 +1,4 @@
-"""Foot-plant clean-up (issue 12, item 3): locojax.locomotion._footplant.
+"""Foot-plant clean-up: locojax.locomotion._footplant.
 
 Independent references: bone lengths and plant positions from `Motion.world_transforms`
 (numpy forward kinematics, not the module's JAX one); the analytic two-bone IK against

@@ -1,4 +1,4 @@
-"""The locomotion model (issue 5): cascade, persistence, synthesis, identification, bad input.
+"""The locomotion model: cascade, persistence, synthesis, identification, bad input.
 
 Independent references: the five chain blocks simulated one by one (``Block.run``) for
 the block-matrix cascade, numpy eigenvalues for its spectral radius, the BVH text parsed
