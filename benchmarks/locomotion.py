@@ -1,4 +1,4 @@
-"""Held-out accuracy and identification speed of the locomotion model (issue 5).
+"""Held-out accuracy and identification speed of the locomotion model.
 
 Protocol: leave-one-out over subject 07's six walks. For each held-out trial a model is
 identified from the other five; the held-out trial's real pelvis path drives it through
@@ -24,7 +24,7 @@ Threads: pinned with ``os.sched_setaffinity`` to ``--cores`` (default CPU 0); on
 
 ``--stability`` also identifies every fold without the stability constraint and reports
 which chain models came out with spectral radius above the bound, and the held-out VAF
-with and without the constraint (issue 3's question on the locomotion chains).
+with and without the constraint (does the stability bound cost held-out accuracy?).
 
 ``--ceiling`` asks how much of the recorded joint angles a stride phase can explain at
 all: per chain, the joint angles are regressed (least squares, no dynamics) on

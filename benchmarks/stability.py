@@ -10,7 +10,7 @@ are kept):
 - hard: modes closer to the unit circle (|lambda| in [0.97, 0.9995]), a strongly
   non-normal eigenvector basis (condition number 30), horizon s = n + 1 (a short,
   20 x 10 shift equation). Clipping and constraint generation fail badly on some of
-  these, as in issue 3's own measurement.
+  these.
 
 Methods (references written here from the papers and the authors' code):
 
