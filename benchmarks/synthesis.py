@@ -48,7 +48,7 @@ import numpy as np  # noqa: E402
 
 import locojax  # noqa: E402
 from locojax import simulate  # noqa: E402
-from locojax.locomotion import chain_cascade, load_pretrained, path_from_spec, synthesize_batch  # noqa: E402
+from locojax.locomotion import chain_cascade, euler_orders, load_pretrained, path_from_spec, synthesize_batch  # noqa: E402
 from locojax.locomotion._paths import STRIDE_BAND_HZ  # noqa: E402
 
 AXIS = {"X": 0, "Y": 1, "Z": 2}
@@ -73,15 +73,6 @@ def make_paths(model, n: int, frames: int) -> np.ndarray:
 # ----------------------------------------------------------------------------- numpy peer
 
 
-def euler_orders(model) -> tuple:
-    """BVH rotation channel order of the pelvis, and of every joint of each chain."""
-    sk = model.skeleton
-
-    def order(name):
-        letters = "".join(c[0] for c in sk.channels[sk.index(name)] if c.endswith("rotation"))
-        return letters if len(letters) == 3 else "ZYX"
-
-    return (order(model.spec.pelvis),) + tuple(tuple(order(j) for j in joints) for _, joints in model.spec.chains)
 
 
 def numpy_model(model, dtype) -> dict:

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from locojax import rotations as rot
+from locojax.locomotion import euler_orders as _euler_orders
 from locojax.locomotion import load_pretrained, path_from_spec, synthesize, synthesize_batch
-from locojax.locomotion._synthesis import euler_orders as _euler_orders
 
 T = 240  # 2 s at 120 Hz: short, but long enough for the stride-phase FFT
 

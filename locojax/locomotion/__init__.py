@@ -49,6 +49,7 @@ from ._preset import PRESETS as PRESETS
 from ._preset import Preset as Preset
 from ._pretrained import load_pretrained as load_pretrained
 from ._synthesis import chain_cascade as chain_cascade
+from ._synthesis import euler_orders as euler_orders
 from ._synthesis import synthesize as synthesize
 from ._synthesis import synthesize_batch as synthesize_batch
 from ._footplant import FootplantOptions as FootplantOptions
