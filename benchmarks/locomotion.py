@@ -59,7 +59,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import locojax  # noqa: E402
-from locojax import chains as _chains  # noqa: E402
+from locojax.locomotion import chains as _chains  # noqa: E402
 from locojax import io  # noqa: E402
 from locojax._datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir, subject_07  # noqa: E402
 from locojax.locomotion import (  # noqa: E402

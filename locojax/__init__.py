@@ -13,17 +13,25 @@ from ._statespace import StateSpace as StateSpace
 from ._statespace import markov_parameters as markov_parameters
 from ._statespace import simulate as simulate
 
-# -- exports added by each module's owner below (one line per name) --
 from . import metrics as metrics
-from ._po_moesp import PoMoespResult as PoMoespResult
-from ._po_moesp import po_moesp as po_moesp
-from ._x0 import estimate_x0 as estimate_x0
 from . import rotations as rotations
+from . import io as io
+from ._ident import PoMoespResult as PoMoespResult
+from ._ident import estimate_x0 as estimate_x0
+from ._ident import po_moesp as po_moesp
 from ._stability import StableLstsqResult as StableLstsqResult
 from ._stability import stable_lstsq as stable_lstsq
 from ._refine import RefineResult as RefineResult
 from ._refine import refine as refine
-from . import io as io
-from . import chains as chains
+
+
+def __getattr__(name: str):
+    # `locojax.locomotion` is imported on first use: `import locojax` stays light.
+    if name == "locomotion":
+        import importlib
+
+        return importlib.import_module(".locomotion", __name__)
+    raise AttributeError(f"module 'locojax' has no attribute {name!r}")
+
 
 __version__ = "0.1.0"

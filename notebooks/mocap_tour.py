@@ -12,7 +12,7 @@
 # ---
 
 # %% [markdown]
-# # A tour of `locojax.io` and `locojax.chains`
+# # A tour of `locojax.io` and `locojax.locomotion.chains`
 #
 # Reads one CMU walking trial in two formats (BVH and ASF/AMC), plots a few joint
 # angles as Euler angles and as exponential-map coordinates, draws the skeleton at a
@@ -34,7 +34,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import locojax
-from locojax import chains as lc
+from locojax.locomotion import chains as lc
 from locojax import io as lio
 from locojax import rotations as rot
 

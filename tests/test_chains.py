@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import locojax
-from locojax import chains as lc
+from locojax.locomotion import chains as lc
 from locojax import io as lio
 
 METHOD_23 = (
@@ -131,4 +131,4 @@ def test_chains_to_motion_checks_widths(amc07):
         lc.chains_to_motion(bad, spec, amc07.skeleton)
     with pytest.raises(ValueError, match="lacks"):
         lc.chains_to_motion(data, lc.load_chain_spec("cmu_bvh"), amc07.skeleton)
-    assert locojax.chains is lc and locojax.io is lio
+    assert locojax.locomotion.chains is lc and locojax.io is lio

@@ -471,7 +471,7 @@ def test_vmapped_stable_lstsq_batches_no_lapack_kernel(solver):
 
 
 def test_refine_batches_no_lapack_kernel():
-    from locojax._refine import _free_response_x0
+    from locojax._refine._refine import _free_response_x0
 
     model = locojax.StateSpace(np.eye(2) * 0.5, np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)))
     U, Y, mask = np.zeros((4, 30, 1)), np.zeros((4, 30, 1)), np.ones((4, 30))

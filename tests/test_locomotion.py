@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import locojax.locomotion as loco
-from locojax import chains as lchains
+from locojax.locomotion import chains as lchains
 from locojax.io import Motion, read_amc, read_bvh, write_bvh
 from locojax.locomotion import CHAIN_NAMES, Block
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import locojax
-from locojax import _hankel, _po_moesp, markov_parameters, po_moesp, simulate
+from locojax._ident import _hankel, _po_moesp
+from locojax import markov_parameters, po_moesp, simulate
 from locojax.metrics import vaf
 
 

@@ -14,7 +14,7 @@ import optimistix as optx
 import pytest
 
 import locojax
-from locojax import _refine
+from locojax._refine import _refine
 
 N_STATES, N_IN, N_OUT = 4, 2, 3
 LENGTHS = (300, 200)  # two experiments of different lengths (padding + mask path)
@@ -285,7 +285,7 @@ def test_blocked_sensitivities_match_jacfwd_of_simulate_with_padding():
     """The structured Z^T Z, Z = [J r], used by the Levenberg-Marquardt loop against
     jax.jacfwd of the plain scan (locojax.simulate), per experiment, with a masked padded
     tail and a length that is not a multiple of the block."""
-    from locojax import _sensitivity
+    from locojax._refine import _sensitivity
 
     model = _perturb(TRUE, seed=41, scale=0.05)
     A, B, C, D = (jnp.asarray(getattr(model, k)) for k in "ABCD")
@@ -371,7 +371,7 @@ def test_lm_normal_equations_match_jacfwd_of_the_residuals():
 def test_residual_gram_matches_jacfwd(n, m, p, T, L, block):
     """residual_gram's block-kernel sums (J never formed) against Z^T Z of Z = [J r] from
     jax.jacfwd of locojax.simulate, for padded records cut anywhere relative to the block."""
-    from locojax import _sensitivity
+    from locojax._refine import _sensitivity
 
     rng = np.random.default_rng(61 + p + L)
     A = jnp.asarray(0.9 * np.linalg.qr(rng.standard_normal((n, n)))[0])

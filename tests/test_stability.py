@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import locojax
-from locojax import _stability
+from locojax._stability import _lstsq as _stability
 
 
 def _problem(rng, n, N, noise):
@@ -102,7 +102,7 @@ def _kkt_residual(X, Y, A, r):
 def test_sqp_reaches_a_kkt_point():
     # the default solver stops at a first-order KKT point wherever its SQP converged (it
     # falls back to projected gradient after _stability_sqp.MAXITER steps otherwise)
-    from locojax import _stability_sqp
+    from locojax._stability import _sqp as _stability_sqp
 
     rng = np.random.default_rng(0)
     converged = 0

@@ -5,6 +5,7 @@ array of pelvis positions at the frame rate; heading 0 walks along +z and positi
 angles turn left (see `locojax.locomotion._paths`).
 """
 
+from . import chains as chains
 from ._metrics import DEFAULT_HEIGHT_THRESHOLD as DEFAULT_HEIGHT_THRESHOLD
 from ._metrics import DEFAULT_SPEED_THRESHOLD as DEFAULT_SPEED_THRESHOLD
 from ._metrics import FootContacts as FootContacts

@@ -8,9 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._po_moesp import po_moesp
+from .._ident import estimate_x0, po_moesp
 from .._statespace import StateSpace, simulate
-from .._x0 import estimate_x0
 
 
 class Block(eqx.Module):

@@ -7,7 +7,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .. import chains as _chains
+from . import chains as _chains
 from .. import rotations as _rot
 from ..io import Motion
 from ._identify import FRAME_TIME_RTOL, check_layout, check_motion, trial_signals

@@ -731,7 +731,7 @@ def leg_joints(skeleton: Skeleton, spec=None) -> tuple:
     ltibia, lfoot, ltoes`` (CMU ASF) or ``LeftUpLeg, LeftLeg, LeftFoot, LeftToeBase`` (BVH).
     ``spec=None`` detects a shipped spec. Each joint must be the previous one's child.
     """
-    from ..chains import detect_chain_spec
+    from .chains import detect_chain_spec
 
     spec = detect_chain_spec(skeleton) if spec is None else spec
     out = []
@@ -764,7 +764,7 @@ def clean_footplants(motion: Motion, spec=None, *, options: FootplantOptions | N
                      return_contacts: bool = False, **overrides):
     """Foot-plant clean-up of a `locojax.io.Motion` (numpy in, numpy out, float64).
 
-    ``spec`` (a `locojax.chains.ChainSpec`, default: detected) names the legs; options are
+    ``spec`` (a `locojax.locomotion.chains.ChainSpec`, default: detected) names the legs; options are
     `FootplantOptions` fields as keywords (``height_on=0.04``) or an ``options`` object.
     Returns the cleaned Motion (same skeleton and frame time), and with
     ``return_contacts=True`` also the ``(time, 2, 2)`` ankle/toe contacts per leg.
@@ -797,7 +797,7 @@ def clean_chain_rotations(
     that takes the model), ``fps`` and ``options`` are static. ``pelvis_position``
     ``(time, 3)`` in metres, ``pelvis_rotation`` ``(time, 3, 3)`` world, ``chain_rotations``
     five ``(time, joints, 3, 3)`` local rotations (S1..S5, the spec's order). The skeleton
-    pose is assembled as `locojax.chains.chains_to_motion` does (dropped joints identity,
+    pose is assembled as `locojax.locomotion.chains.chains_to_motion` does (dropped joints identity,
     rest offsets, pelvis ancestors identity), cleaned, and split again: returns
     ``(pelvis_position, pelvis_rotation, chain_rotations)``; only the pelvis position and
     the leg chains change.

@@ -10,7 +10,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .. import chains as _chains
+from . import chains as _chains
 from .. import rotations as _rot
 from ..io import Motion, Skeleton
 from ._block import Block, fit_block

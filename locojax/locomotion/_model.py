@@ -54,7 +54,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .. import chains as _chains
+from . import chains as _chains
 from .._atomic import atomic_write
 from ..io import Skeleton
 from ._block import Block, zero_block

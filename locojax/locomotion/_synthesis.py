@@ -8,10 +8,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .. import chains as _chains
+from . import chains as _chains
 from .. import rotations as _rot
 from .._statespace import StateSpace, simulate
-from .._x0 import estimate_x0
+from .._ident import estimate_x0
 from ..io import Motion
 from ._block import Block, affine
 from ._features import (

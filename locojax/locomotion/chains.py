@@ -2,7 +2,7 @@
 :class:`~locojax.io.Motion` and per-chain exponential-map arrays (method.md sections 1-2).
 
 A chain spec is data, one JSON file per skeleton family (shipped ones live in
-``locojax/specs/``)::
+``locojax/locomotion/specs/``)::
 
     {
       "name": "cmu_bvh",
@@ -34,7 +34,7 @@ import equinox as eqx
 import numpy as np
 from jaxtyping import Float
 
-from .io._motion import Motion, Skeleton, call_batched
+from ..io._motion import Motion, Skeleton, call_batched
 
 
 CHAIN_NAMES = ("left_leg", "right_leg", "trunk", "left_arm", "right_arm")
@@ -48,8 +48,8 @@ _HOW_TO = (
     "{'name': ..., 'joints': [...]} objects named "
     + ", ".join(CHAIN_NAMES)
     + " in that order (the trunk must contain the lower neck and end with the head), 'dropped' lists the "
-    "remaining joints; see locojax/specs/cmu_bvh.json for an example. Load it with "
-    "locojax.chains.load_chain_spec('path/to/spec.json')."
+    "remaining joints; see locojax/locomotion/specs/cmu_bvh.json for an example. Load it with "
+    "locojax.locomotion.chains.load_chain_spec('path/to/spec.json')."
 )
 
 
@@ -155,7 +155,7 @@ def load_chain_spec(name_or_path: "str | os.PathLike") -> ChainSpec:
     """A shipped spec by name (``"cmu_asf"``, ``"cmu_bvh"``, ``"cmu_motionbuilder"``) or a JSON file."""
     name = os.fspath(name_or_path)
     if name in SHIPPED_SPECS:
-        text = importlib.resources.files("locojax").joinpath("specs", f"{name}.json").read_text()
+        text = importlib.resources.files("locojax.locomotion").joinpath("specs", f"{name}.json").read_text()
         return ChainSpec.from_json(text, source=name)
     path = pathlib.Path(name)
     if not path.is_file():
@@ -229,7 +229,7 @@ class ChainData(eqx.Module):
 
 
 def _expmap(rot: np.ndarray) -> np.ndarray:
-    from . import rotations as _rot
+    from .. import rotations as _rot
 
     v = call_batched(_rot.matrix_to_expmap, rot, 2)
     return np.asarray(_rot.make_expmap_continuous(v))
@@ -275,7 +275,7 @@ def chains_to_motion(data: ChainData, spec: ChainSpec, skeleton: Skeleton) -> Mo
     offsets; the root is placed so the pelvis follows ``data.pelvis_position`` (metres,
     converted to ``skeleton`` units).
     """
-    from . import rotations as _rot
+    from .. import rotations as _rot
 
     missing = spec.missing_joints(skeleton)
     if missing:

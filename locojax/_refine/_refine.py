@@ -63,8 +63,8 @@ import optimistix as optx
 from jaxtyping import Array, Float, Int
 
 from ._sensitivity import residual_gram, simulate_blocked
-from ._sequential import lapack_map
-from ._statespace import StateSpace, simulate
+from .._sequential import lapack_map
+from .._statespace import StateSpace, simulate
 
 _HIGHEST = jax.lax.Precision.HIGHEST
 _FITTABLE = ("A", "B", "C", "D", "x0")
@@ -301,11 +301,11 @@ def _levenberg_marquardt(theta0, unravel, fixed, phi0, fit, constrained, max_rad
     trust-region update 0.01 / 0.99 / x3.5 / x0.25 and its Cauchy termination on
     ``rtol``, ``atol`` with the max norm), but with the structure exploited:
 
-    - the sensitivities come from one blocked pass (:mod:`locojax._sensitivity`)
+    - the sensitivities come from one blocked pass (:mod:`locojax._refine._sensitivity`)
       instead of one forward-mode tangent per parameter through the scan;
     - ``J^T J`` and ``J^T r`` are ``Z^T Z`` of ``Z = [J r]``, formed only at accepted
       points as sums of block kernels, ``J`` itself never formed
-      (:func:`locojax._sensitivity.residual_gram`); a rejected step costs one simulation and a
+      (:func:`locojax._refine._sensitivity.residual_gram`); a rejected step costs one simulation and a
       (parameters x parameters) Cholesky;
     - the contraction map of A enters by the chain rule on the (n^2, n^2) block of
       the normal equations, not on the tall Jacobian;
@@ -594,9 +594,9 @@ def refine(
     **Cost:** ``solver="levenberg_marquardt"`` runs the algorithm of
     ``optimistix.LevenbergMarquardt`` (same damping, trust-region update and Cauchy
     termination) with the structure exploited: at each accepted point one blocked
-    sensitivity pass (:mod:`locojax._sensitivity`, ``T / 16`` sequential steps instead of
+    sensitivity pass (:mod:`locojax._refine._sensitivity`, ``T / 16`` sequential steps instead of
     ``T``) gives ``J^T J`` and ``J^T r`` as sums of block kernels, without forming the
-    ``(T p, P)`` Jacobian (:func:`locojax._sensitivity.residual_gram`); a rejected step
+    ``(T p, P)`` Jacobian (:func:`locojax._refine._sensitivity.residual_gram`); a rejected step
     costs one simulation and a ``P x P`` Cholesky (``P = n^2 + nm + pn + pm + Kn``
     parameters). It also stops (successfully) when a rejected step's predicted decrease
     is below rounding of the loss. Measured (2-core CPU, ``T = 2000``): 1-2 ms per step

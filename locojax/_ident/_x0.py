@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from ._statespace import StateSpace
+from .._statespace import StateSpace
 
 _HIGHEST = jax.lax.Precision.HIGHEST
 

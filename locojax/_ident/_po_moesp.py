@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._checks import warn_constant_outputs
+from .._checks import warn_constant_outputs
 from ._hankel import (
     TRACE_COUNT,
     bucket_length,
@@ -48,7 +48,7 @@ from ._hankel import (
     hankel_gram_padded,
     pad_rows,
 )
-from ._statespace import StateSpace
+from .._statespace import StateSpace
 from ._x0 import x0_host, x0_masked
 
 _HIGHEST = jax.lax.Precision.HIGHEST
@@ -419,7 +419,7 @@ def _po_moesp_host_steps(us, ys, su, sy, order, s, stable, max_radius, feedthrou
     if stable and n:
         radius = np.abs(np.linalg.eigvals(A)).max()
         if radius > max_radius:
-            from ._stability import stable_lstsq  # lazy: the stability module is optional here
+            from .._stability import stable_lstsq  # lazy: the stability module is optional here
 
             A = np.asarray(stable_lstsq(gamma[:-p], gamma[p:], max_radius).A, np.float64)
             mats, x0 = finish(A)
@@ -477,7 +477,7 @@ def po_moesp(
             Each experiment needs at least 2s samples, and all experiments together at
             least 2s(m + p) Hankel columns (T_k - 2s + 1 each).
         stable: if True and the spectral radius of the shift-equation A exceeds
-            ``max_radius``, A is replaced by ``locojax._stability.stable_lstsq`` of the
+            ``max_radius``, A is replaced by ``locojax.stable_lstsq`` of the
             shift equation (eq. 10, method.md section 4) and B, D, x0 are re-estimated
             for it. A within the bound is left unchanged.
         max_radius: the spectral-radius bound used with ``stable=True``.
@@ -599,7 +599,7 @@ def po_moesp(
     x0 = _x0_all(model, x0_data, traced)
 
     if stable:
-        from ._stability import stable_lstsq  # lazy: the stability module is optional here
+        from .._stability import stable_lstsq  # lazy: the stability module is optional here
 
         radius = model.spectral_radius()
         if traced or float(radius) > max_radius:

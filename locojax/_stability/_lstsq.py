@@ -99,8 +99,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from ._sequential import lapack_map
-from ._stability_sqp import finite_or_zero, restore, sqp
+from .._sequential import lapack_map
+from ._sqp import finite_or_zero, restore, sqp
 
 
 _HIGHEST = jax.lax.Precision.HIGHEST
