@@ -471,11 +471,9 @@ def test_vmapped_stable_lstsq_batches_no_lapack_kernel(solver):
 
 
 def test_refine_batches_no_lapack_kernel():
-    from locojax._refine._refine import _free_response_x0
-
     model = locojax.StateSpace(np.eye(2) * 0.5, np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)))
-    U, Y, mask = np.zeros((4, 30, 1)), np.zeros((4, 30, 1)), np.ones((4, 30))
-    jaxpr = jax.make_jaxpr(lambda u, y, m: _free_response_x0(model, u, y, m))(U, Y, mask)
+    us, ys = [np.zeros((30, 1))] * 4, [np.zeros((30, 1))] * 4
+    jaxpr = jax.make_jaxpr(lambda u, y: locojax.refine(model, list(u), list(y), throw=False))(np.stack(us), np.stack(ys))
     assert _batched_lapack(jaxpr.jaxpr, set()) == set()
 
 

@@ -15,6 +15,7 @@ import pytest
 
 import locojax
 from locojax._refine import _refine
+from locojax._refine._problem import OutputErrorProblem, contraction, contraction_inverse
 
 N_STATES, N_IN, N_OUT = 4, 2, 3
 LENGTHS = (300, 200)  # two experiments of different lengths (padding + mask path)
@@ -116,9 +117,9 @@ def test_contraction_map_round_trip():
     rng = np.random.default_rng(0)
     N = rng.standard_normal((5, 5))
     N = 0.97 * N / np.linalg.norm(N, 2)
-    M = _refine._contraction_inverse(jnp.asarray(N))
-    np.testing.assert_allclose(np.asarray(_refine._contraction(M)), N, atol=1e-10)
-    big = _refine._contraction(jnp.asarray(1e3 * rng.standard_normal((5, 5))))
+    M = contraction_inverse(jnp.asarray(N))
+    np.testing.assert_allclose(np.asarray(contraction(M)), N, atol=1e-10)
+    big = contraction(jnp.asarray(1e3 * rng.standard_normal((5, 5))))
     assert np.linalg.norm(np.asarray(big), 2) < 1.0
 
 
@@ -148,7 +149,7 @@ def test_simulate_gradient_matches_finite_differences():
 
 def test_refine_lowers_loss_and_validation_error(fitted):
     res, start = fitted["res"], fitted["start"]
-    assert res.result == optx.RESULTS.successful
+    assert res.status == optx.RESULTS.successful
     assert float(res.loss) <= float(res.initial_loss)
     assert float(res.loss) < 0.1 * float(res.initial_loss)
     assert _val_error(res.model, TRUE) < 0.2 * _val_error(start, TRUE)
@@ -221,9 +222,9 @@ def test_ftol_stop_ends_no_later_at_the_same_loss(fitted):
     Cauchy test alone (ftol=0) it takes no more steps and ends within 1e-7 of its loss."""
     cauchy = locojax.refine(fitted["start"], fitted["u"], fitted["y"], ftol=0.0, throw=False)
     res = fitted["res"]
-    assert res.result == optx.RESULTS.successful
-    assert cauchy.result == optx.RESULTS.successful
-    assert int(res.steps) <= int(cauchy.steps)
+    assert res.status == optx.RESULTS.successful
+    assert cauchy.status == optx.RESULTS.successful
+    assert int(res.stats["num_steps"]) <= int(cauchy.stats["num_steps"])
     np.testing.assert_allclose(float(res.loss), float(cauchy.loss), rtol=1e-7)
 
 
@@ -330,20 +331,33 @@ def test_lm_normal_equations_match_jacfwd_of_the_residuals():
     fixed = dict(A=jnp.asarray(start.A), B=jnp.asarray(start.B), C=jnp.asarray(start.C), D=jnp.asarray(start.D), x0=jnp.asarray(rng.standard_normal((K, n))))
     fit = ("A", "B", "C", "D", "x0")
     radius, reg = jnp.asarray(0.999), jnp.asarray(0.3)
-    N0 = _refine._contraction(jnp.asarray(0.3 * rng.standard_normal((n, n))))
+    N0 = contraction(jnp.asarray(0.3 * rng.standard_normal((n, n))))
     theta = {k: fixed[k] for k in fit}
     theta["A"] = jnp.asarray(0.3 * rng.standard_normal((n, n)))
     flat, unravel = jax.flatten_util.ravel_pytree(theta)
     phi0 = dict(fixed, A=radius * N0)
     w = mask[..., None]
     nvalid = jnp.sum(mask)
-    normal = jax.jit(lambda th: _refine._lm_normal_equations(th, unravel, fixed, phi0, fit, True, radius, reg, U, Y, w, nvalid))
-    r, G, g = normal(flat)
+    problem = OutputErrorProblem(
+        fixed=fixed,
+        phi0=jnp.concatenate([phi0[k].reshape(-1) for k in sorted(fit)]),
+        Us=U,
+        Ys=Y,
+        weight=w,
+        lengths=jnp.sum(mask, axis=1).astype(jnp.int32),
+        nvalid=nvalid,
+        max_radius=radius,
+        regularisation=reg,
+        unravel=unravel,
+        fit=fit,
+        constrained=True,
+    )
+    r, G, g = eqx.filter_jit(lambda pr, th: pr.normal_equations(th))(problem, flat)
 
     def residuals(th):
         mats = dict(fixed)
         mats.update(unravel(th))
-        mats["A"] = radius * _refine._contraction(mats["A"])
+        mats["A"] = radius * contraction(mats["A"])
         ss = locojax.StateSpace(mats["A"], mats["B"], mats["C"], mats["D"])
         Yhat = jax.vmap(lambda uk, xk: locojax.simulate(ss, uk, xk))(U, mats["x0"])
         data = ((Yhat - Y) * w / jnp.sqrt(nvalid)).reshape(-1)

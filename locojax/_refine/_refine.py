@@ -60,11 +60,14 @@ import jax.scipy.linalg as jsl
 import lineax as lx
 import numpy as np
 import optimistix as optx
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, Float
 
-from ._sensitivity import residual_gram, simulate_blocked
+from .._ident._x0 import x0_masked
+from .._lyapunov import stein
 from .._sequential import lapack_map
-from .._statespace import StateSpace, simulate
+from .._statespace import StateSpace
+from ._lm import levenberg_marquardt
+from ._problem import OutputErrorProblem, contraction, contraction_inverse
 
 _HIGHEST = jax.lax.Precision.HIGHEST
 _FITTABLE = ("A", "B", "C", "D", "x0")
@@ -80,8 +83,8 @@ class RefineResult(eqx.Module):
     - ``loss``: final training loss (normalised mean squared simulation error, no
       regularisation term); never above ``initial_loss``.
     - ``initial_loss``: the same loss at the start model (with its estimated x0).
-    - ``steps``: number of solver steps taken.
-    - ``result``: ``optimistix.RESULTS`` code of the solve (``RESULTS.successful`` = 0).
+    - ``status``: ``optimistix.RESULTS`` code of the solve (``RESULTS.successful`` = 0).
+    - ``stats``: ``{"num_steps": solver steps taken}`` (optimistix's name).
     - ``blend``: fraction of the solver's step kept by the safeguard (1: the solver's
       final point, 0: the start was returned).
     """
@@ -90,9 +93,9 @@ class RefineResult(eqx.Module):
     x0: Float[Array, "experiments states"]
     loss: Float[Array, ""]
     initial_loss: Float[Array, ""]
-    steps: Int[Array, ""]
-    result: optx.RESULTS
+    status: optx.RESULTS
     blend: Float[Array, ""]
+    stats: dict
 
 
 # ---------------------------------------------------------------- input handling
@@ -157,226 +160,11 @@ def _prepare(model, u, y, x0):
 # ---------------------------------------------------------------- maths
 
 
-def _dlyap_identity(Abar):
-    """P solving Abar P Abar^T - P = -I, by the Kronecker form (small n)."""
-    n = Abar.shape[0]
-    lhs = jnp.eye(n * n, dtype=Abar.dtype) - jnp.kron(Abar, Abar)
-    P = jnp.linalg.solve(lhs, jnp.eye(n, dtype=Abar.dtype).reshape(-1)).reshape(n, n)
-    return 0.5 * (P + P.T)
-
-
-def _contraction(M):
-    """M -> M chol(I + M^T M)^{-T}: smooth, onto the open unit spectral-norm ball."""
-    n = M.shape[0]
-    Lm = jnp.linalg.cholesky(jnp.eye(n, dtype=M.dtype) + jnp.dot(M.T, M, precision=_HIGHEST))
-    return jsl.solve_triangular(Lm, M.T, lower=True).T
-
-
-def _contraction_inverse(N):
-    """Inverse of :func:`_contraction` for ||N||_2 < 1: M = N L^T with L^T L = (I - N^T N)^{-1}."""
-    n = N.shape[0]
-    G = jnp.linalg.inv(jnp.eye(n, dtype=N.dtype) - jnp.dot(N.T, N, precision=_HIGHEST))
-    G = 0.5 * (G + G.T)
-    # L^T is upper triangular: the "reversed" Cholesky factor, via the exchange matrix.
-    Jx = jnp.eye(n, dtype=N.dtype)[::-1]
-    Lt = Jx @ jnp.linalg.cholesky(Jx @ G @ Jx) @ Jx
-    return jnp.dot(N, Lt, precision=_HIGHEST)
-
-
-def _free_response_x0(model, U, Y, mask):
-    """Least-squares x0 per experiment given the model (method.md eq. 16)."""
-    K, T, _ = U.shape
-    n = model.nstates
-    A, B, C, D = model.A, model.B, model.C, model.D
-    zero_x = jnp.zeros(n, U.dtype)
-    forced = jax.vmap(lambda u: simulate_blocked(A, B, C, D, zero_x, u))(U)
-    zeros = jnp.zeros((T, model.ninputs), U.dtype)
-    # Columns of the extended observability matrix: free responses from unit states.
-    obs = jax.vmap(lambda e: simulate_blocked(A, B, C, D, e, zeros))(jnp.eye(n, dtype=U.dtype))  # (n, T, p)
-
-    def one(Yk, Fk, mk):
-        Phi = (obs * mk[None, :, None]).reshape(n, -1).T
-        rhs = ((Yk - Fk) * mk[:, None]).reshape(-1)
-        return jnp.linalg.lstsq(Phi, rhs)[0]
-
-    return lapack_map(one, Y, forced, mask)  # a batched lstsq can deadlock XLA's CPU pool
-
-
-class _Solution(eqx.Module):
-    value: Array
-    result: optx.RESULTS
-    stats: dict
-
-
-def _lm_problem(theta0, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid):
-    """The residual function and the normal equations ``(r, J^T J, J^T r)`` of :func:`refine`
-    in the solver's parameters ``theta`` (only ``theta0``'s size and dtype are used)."""
-    dtype = theta0.dtype
-    K, T, _ = Us.shape
-    n, m, p = fixed["B"].shape[0], fixed["B"].shape[1], fixed["C"].shape[0]
-    keys = sorted(fit)  # the order of ravel_pytree over the theta dict
-    # Static map from theta (ravel order: sorted keys, each row-major) to the columns of
-    # the assembled normal equations, laid out [M = [A B] (a, c) | C | D | x0 (k, a)]
-    # as residual_gram lays them out (M row-major over n + m columns).
-    nm, ns = n * (n + m), n * (n + m) + p * n + p * m
-    grid = np.arange(nm).reshape(n, n + m)
-    where = {
-        "A": grid[:, :n].reshape(-1),
-        "B": grid[:, n:].reshape(-1),
-        "C": nm + np.arange(p * n),
-        "D": nm + p * n + np.arange(p * m),
-        "x0": ns + np.arange(K * n),
-    }
-    perm = np.concatenate([where[k] for k in keys])
-    fit_A = constrained and "A" in fit
-    scale = w / jnp.sqrt(nvalid)  # (K, T, 1)
-    lengths = jnp.sum(w[..., 0], axis=1).astype(int)  # the mask is a prefix per experiment
-    phi0_flat = jnp.concatenate([phi0[k].reshape(-1) for k in keys])
-    sreg = jnp.sqrt(regularisation)
-    npar = theta0.size
-    eye = jnp.eye(npar, dtype=dtype)
-
-    def mats_of(theta):
-        tree = unravel(theta)
-        mats = dict(fixed)
-        mats.update(tree)
-        if fit_A:
-            mats["A"] = max_radius * _contraction(tree["A"])
-        return tree, mats
-
-    def reg_residual(mats):
-        return sreg * (jnp.concatenate([mats[k].reshape(-1) for k in keys]) - phi0_flat)
-
-    def residual(theta):
-        _, mats = mats_of(theta)
-        sim = lambda u, x: simulate_blocked(mats["A"], mats["B"], mats["C"], mats["D"], x, u)  # noqa: E731
-        Yhat = jax.vmap(sim)(Us, mats["x0"])
-        return jnp.concatenate([((Yhat - Ys) * scale).reshape(-1), reg_residual(mats)])
-
-    def normal_equations(theta):
-        tree, mats = mats_of(theta)
-        sens = lambda x, u, y, length: residual_gram(mats["A"], mats["B"], mats["C"], mats["D"], x, u, y, length)  # noqa: E731
-        Gk, rd = jax.vmap(sens)(mats["x0"], Us, Ys, lengths)  # Z^T Z per experiment, Z = [J r]
-        Gk = Gk / nvalid
-        rd = rd / jnp.sqrt(nvalid)
-        # Assemble [shared | x0_1 .. x0_K]: experiments share A, B, C, D; each x0 acts on
-        # its own experiment's rows only.
-        s_idx = np.concatenate([np.arange(nm), nm + n + np.arange(p * n + p * m)])
-        x_idx = nm + np.arange(n)
-        G_ss = jnp.sum(Gk[:, s_idx][:, :, s_idx], axis=0)
-        G_sx = jnp.concatenate(list(Gk[:, s_idx][:, :, x_idx]), axis=1)
-        G_xx = jsl.block_diag(*Gk[:, x_idx][:, :, x_idx])
-        G_nat = jnp.concatenate([jnp.concatenate([G_ss, G_sx], axis=1), jnp.concatenate([G_sx.T, G_xx], axis=1)], axis=0)
-        g_nat = jnp.concatenate([jnp.sum(Gk[:, s_idx, -1], axis=0), Gk[:, x_idx, -1].reshape(-1)])
-        G, g = G_nat[perm][:, perm], g_nat[perm]
-        rr = reg_residual(mats)
-        if fit_A:
-            # Chain rule through A = r contraction(M) on the A block (first in ravel order).
-            a = n * n
-            DA = jax.jacfwd(lambda M: max_radius * _contraction(M))(tree["A"]).reshape(a, a)
-            Dm = eye.at[:a, :a].set(DA)
-            G = G.at[:a, :].set(jnp.dot(DA.T, G[:a, :], precision=_HIGHEST))
-            G = G.at[:, :a].set(jnp.dot(G[:, :a], DA, precision=_HIGHEST))
-            g = g.at[:a].set(jnp.dot(DA.T, g[:a], precision=_HIGHEST))
-            G = G + regularisation * jnp.dot(Dm.T, Dm, precision=_HIGHEST)
-            g = g + sreg * jnp.dot(Dm.T, rr, precision=_HIGHEST)
-        else:
-            G = G + regularisation * eye
-            g = g + sreg * rr
-        return jnp.concatenate([rd.reshape(-1), rr]), 0.5 * (G + G.T), g
-
-    return residual, normal_equations
-
-
-def _lm_normal_equations(theta, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid):
-    """(r, J^T J, J^T r) at ``theta`` (exposed for the tests)."""
-    _, normal_equations = _lm_problem(theta, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid)
-    return normal_equations(theta)
-
-
-def _levenberg_marquardt(theta0, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid, max_steps, rtol, atol, ftol):
-    r"""Levenberg-Marquardt on the residuals of :func:`refine`, step for step the
-    algorithm of ``optimistix.LevenbergMarquardt`` (damped normal equations
-    ``(J^T J + \lambda I) p = J^T r`` with ``\lambda = 1 / step_size``, its classical
-    trust-region update 0.01 / 0.99 / x3.5 / x0.25 and its Cauchy termination on
-    ``rtol``, ``atol`` with the max norm), but with the structure exploited:
-
-    - the sensitivities come from one blocked pass (:mod:`locojax._refine._sensitivity`)
-      instead of one forward-mode tangent per parameter through the scan;
-    - ``J^T J`` and ``J^T r`` are ``Z^T Z`` of ``Z = [J r]``, formed only at accepted
-      points as sums of block kernels, ``J`` itself never formed
-      (:func:`locojax._refine._sensitivity.residual_gram`); a rejected step costs one simulation and a
-      (parameters x parameters) Cholesky;
-    - the contraction map of A enters by the chain rule on the (n^2, n^2) block of
-      the normal equations, not on the tall Jacobian;
-    - two extra successful stops: MINPACK's ``ftol`` test (an accepted step whose
-      actual and predicted relative decreases of the loss are both at most ``ftol``, the
-      actual one at most twice the predicted), and a rejected step whose predicted
-      decrease is below 10 eps times the loss (no step can lower it measurably).
-    """
-    residual, normal_equations = _lm_problem(theta0, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid)
-    dtype, npar = theta0.dtype, theta0.size
-    eye = jnp.eye(npar, dtype=dtype)
-    K, T, _ = Us.shape
-    p = Ys.shape[-1]
-
-    def damped_step(G, g, step_size):
-        big = step_size > jnp.finfo(dtype).eps
-        lam = jnp.where(big, 1 / jnp.where(big, step_size, 1.0), jnp.finfo(dtype).max)
-        factor = jsl.cho_factor(G + lam * eye, lower=True)
-        return jsl.cho_solve(factor, g)
-
-    def cond(carry):
-        *_, terminate, num_steps = carry
-        return jnp.invert(terminate) & (num_steps < max_steps)
-
-    def body(carry):
-        y, y_eval, r, G, g, step_size, first, _, num_steps = carry
-        r_eval = residual(y_eval)
-        d = y_eval - y
-        predicted = jnp.dot(d, g, precision=_HIGHEST) + 0.5 * jnp.dot(d, jnp.dot(G, d, precision=_HIGHEST), precision=_HIGHEST)
-        f_diff = 0.5 * jnp.sum(r_eval**2) - 0.5 * jnp.sum(r**2)
-        accept = (f_diff <= 0.01 * predicted) | first
-        good = (f_diff < 0.99 * predicted) & (predicted < 0) & jnp.invert(first)
-        mul = jnp.where(accept, jnp.where(good, 3.5, 1.0), 0.25)
-
-        def accepted(_):
-            r_new, G_new, g_new = normal_equations(y_eval)
-            y_conv = jnp.max(jnp.abs(d) / (atol + rtol * jnp.abs(y_eval))) < 1
-            f_conv = jnp.max(jnp.abs(r_new - r) / (atol + rtol * jnp.abs(r_new))) < 1
-            # MINPACK (lmder) ftol test, relative to the loss before the step
-            f_old = 0.5 * jnp.sum(r**2)
-            small = (jnp.abs(f_diff) <= ftol * f_old) & (-predicted <= ftol * f_old) & (-f_diff <= -2.0 * predicted)
-            return y_eval, r_new, G_new, g_new, (y_conv & f_conv) | (small & jnp.invert(first))
-
-        def rejected(_):
-            return y, r, G, g, jnp.array(False)
-
-        y, r, G, g, terminate = jax.lax.cond(accept, accepted, rejected, None)
-        # Stalled: a rejected step whose predicted decrease is within rounding of the
-        # loss cannot be resolved by any smaller step either (the gradient is at noise
-        # level); without this, the gauge directions of the state basis (zero curvature)
-        # keep the y-test of the Cauchy rule failing while the trust region shrinks to 0.
-        loss_half = 0.5 * jnp.sum(r**2)
-        stalled = jnp.invert(accept) & (-predicted <= 10 * jnp.finfo(dtype).eps * loss_half)
-        terminate = terminate | stalled
-        step_size = mul * step_size
-        y_eval = y - damped_step(G, g, step_size)
-        return y, y_eval, r, G, g, step_size, jnp.array(False), terminate, num_steps + 1
-
-    nres = K * T * p + npar
-    zeros_r, zeros_G = jnp.zeros(nres, dtype), jnp.zeros((npar, npar), dtype)
-    init = (theta0, theta0, zeros_r, zeros_G, jnp.zeros(npar, dtype), jnp.array(1.0, dtype), jnp.array(True), jnp.array(False), jnp.array(0))
-    y, *_, terminate, num_steps = jax.lax.while_loop(cond, body, init)
-    result = optx.RESULTS.where(terminate, optx.RESULTS.successful, optx.RESULTS.nonlinear_max_steps_reached)
-    return _Solution(value=y, result=result, stats={"num_steps": num_steps})
-
-
 # ---------------------------------------------------------------- the jitted core
 
 
 @eqx.filter_jit
-def _refine_jit(model, U, Y, mask, x0, max_radius, regularisation, fit, constrained, normalise, solver, max_steps, rtol, atol, ftol, throw):
+def _refine_jit(model, U, Y, mask, x0, *, max_radius, regularisation, fit, constrained, normalise, solver, max_steps, rtol, atol, ftol, throw):
     dtype = jnp.float64
     A0, B0, C0, D0 = (jnp.asarray(getattr(model, k), dtype) for k in ("A", "B", "C", "D"))
     n = A0.shape[0]
@@ -398,14 +186,16 @@ def _refine_jit(model, U, Y, mask, x0, max_radius, regularisation, fit, constrai
     Us, Ys = U / su[None, None, :], Y / sy[None, None, :]
     Bs, Cs, Ds = B0 * su[None, :], C0 / sy[:, None], D0 * su[None, :] / sy[:, None]
     start_s = StateSpace(A0, Bs, Cs, Ds)
-    X0 = _free_response_x0(start_s, Us, Ys, mask) if x0 is None else x0
+    lengths = jnp.sum(mask, axis=1).astype(jnp.int32)  # the mask is a prefix per experiment
+    # eq. 16 per experiment; lapack_map: a batched lstsq can deadlock XLA's CPU pool
+    X0 = lapack_map(lambda u, y, length: x0_masked(start_s, u, y, length), Us, Ys, lengths) if x0 is None else x0
 
     rho0 = start_s.spectral_radius()
     if constrained:
         # Lyapunov-certified basis x = L x' (module docstring).
         r = max_radius
         safe_A0 = jnp.where(rho0 < r, A0, A0 * (0.5 * r / jnp.maximum(rho0, 1e-300)))
-        L = jnp.linalg.cholesky(_dlyap_identity(safe_A0 / r))
+        L = jnp.linalg.cholesky(stein(safe_A0 / r))
     else:
         L = jnp.eye(n, dtype=dtype)
     Linv = jsl.solve_triangular(L, jnp.eye(n, dtype=dtype), lower=True)
@@ -419,52 +209,34 @@ def _refine_jit(model, U, Y, mask, x0, max_radius, regularisation, fit, constrai
     )
     theta0 = {k: fixed[k] for k in fit}
     if constrained and "A" in fit:
-        theta0["A"] = _contraction_inverse(At / max_radius)
-
-    def realise(theta):
-        mats = dict(fixed)
-        mats.update(theta)
-        if constrained and "A" in fit:
-            mats["A"] = max_radius * _contraction(theta["A"])
-        return mats
-
+        theta0["A"] = contraction_inverse(At / max_radius)
     # One flat parameter vector and one flat residual vector: lineax then works on a
     # single dense block instead of a pytree of blocks (much faster to compile).
     theta0, unravel = jax.flatten_util.ravel_pytree(theta0)
-    realise_tree = realise
-    realise = lambda flat: realise_tree(unravel(flat))  # noqa: E731
-    phi0 = realise(theta0)
-
-    def data_residual(mats):
-        ss = StateSpace(mats["A"], mats["B"], mats["C"], mats["D"])
-        Yhat = jax.vmap(lambda u, x: simulate(ss, u, x))(Us, mats["x0"])
-        return (Yhat - Ys) * w / jnp.sqrt(nvalid)
-
-    def residuals(theta, args):
-        mats = realise(theta)
-        reg = [jnp.sqrt(regularisation) * (mats[k] - phi0[k]).reshape(-1) for k in fit]
-        return jnp.concatenate([data_residual(mats).reshape(-1), *reg])
-
-    def data_loss(theta):
-        # no derivatives needed here: the blocked simulation (same recursion, equal to
-        # locojax.simulate to rounding, ~6x faster on the CPU)
-        mats = realise(theta)
-        sim = lambda u, x: simulate_blocked(mats["A"], mats["B"], mats["C"], mats["D"], x, u)  # noqa: E731
-        return jnp.sum(((jax.vmap(sim)(Us, mats["x0"]) - Ys) * w) ** 2) / nvalid
+    problem = OutputErrorProblem(
+        fixed=fixed,
+        phi0=jnp.zeros(theta0.size, dtype),
+        Us=Us,
+        Ys=Ys,
+        weight=w,
+        lengths=lengths,
+        nvalid=nvalid,
+        max_radius=jnp.asarray(max_radius, dtype),
+        regularisation=jnp.asarray(regularisation, dtype),
+        unravel=unravel,
+        fit=fit,
+        constrained=constrained,
+    )
+    problem = eqx.tree_at(lambda pr: pr.phi0, problem, problem.flat(problem.realise(theta0)))
 
     if solver == "levenberg_marquardt":
-        sol = _levenberg_marquardt(
-            theta0, unravel, fixed, phi0, fit, constrained, max_radius, regularisation, Us, Ys, w, nvalid, max_steps, rtol, atol, ftol
-        )
+        sol = levenberg_marquardt(problem, theta0, max_steps=max_steps, rtol=rtol, atol=atol, ftol=ftol)
     elif solver == "gauss_newton":
         # The state-basis gauge makes the Jacobian rank deficient: SVD gives the minimum-norm step.
         gn = optx.GaussNewton(rtol, atol, linear_solver=lx.SVD())
-        sol = optx.least_squares(residuals, gn, theta0, max_steps=max_steps, throw=False)
+        sol = optx.least_squares(lambda theta, _: problem.residual(theta), gn, theta0, max_steps=max_steps, throw=False)
     else:
-
-        def objective(theta, args):
-            return jnp.sum(residuals(theta, args) ** 2)
-
+        objective = lambda theta, _: jnp.sum(problem.residual(theta) ** 2)  # noqa: E731
         sol = optx.minimise(objective, optx.BFGS(rtol, atol), theta0, max_steps=max_steps, throw=False)
 
     # Back to the start's basis and units: x = L x', B = L B'/su, C = sy C' L^{-1}, D = sy D' / su.
@@ -476,13 +248,13 @@ def _refine_jit(model, U, Y, mask, x0, max_radius, regularisation, fit, constrai
         x = jnp.dot(mats["x0"], L.T, precision=_HIGHEST) if "x0" in fit else X0
         return StateSpace(A, B, C, D), x
 
-    loss0 = data_loss(theta0)
+    loss0 = problem.loss(theta0)
     bound = max_radius if constrained else jnp.inf
 
     def candidate(alpha):
         theta = theta0 + alpha * (sol.value - theta0)
-        ss, x = to_original(realise(theta))
-        loss = data_loss(theta)
+        ss, x = to_original(problem.realise(theta))
+        loss = problem.loss(theta)
         ok = jnp.isfinite(loss) & (loss <= loss0) & jnp.all(jnp.isfinite(ss.A))
         if constrained and "A" in fit:
             ok = ok & (StateSpace(jnp.where(jnp.isfinite(ss.A), ss.A, 0.0), ss.B, ss.C, ss.D).spectral_radius() <= bound)
@@ -491,7 +263,7 @@ def _refine_jit(model, U, Y, mask, x0, max_radius, regularisation, fit, constrai
     # The largest alpha whose candidate is feasible, tried in turn (usually the first);
     # alpha = 0 is the start itself, always feasible.
     alphas = jnp.asarray(_ALPHAS, dtype)
-    model0, x_start = to_original(realise(theta0))
+    model0, x_start = to_original(problem.realise(theta0))
 
     def try_next(carry):
         i, _, best = carry
@@ -530,9 +302,9 @@ def _refine_jit(model, U, Y, mask, x0, max_radius, regularisation, fit, constrai
         x0=x_out,
         loss=loss_out,
         initial_loss=loss0,
-        steps=jnp.asarray(sol.stats["num_steps"]),
-        result=result,
+        status=result,
         blend=alphas[pick],
+        stats={"num_steps": jnp.asarray(sol.stats["num_steps"])},
     )
 
 
@@ -586,7 +358,7 @@ def refine(
     - ``ftol``: Levenberg-Marquardt also stops when an accepted step lowers the loss by at
       most ``ftol`` relative and predicted no more (MINPACK's test); 0 disables it.
     - ``throw``: raise if the solve fails (e.g. ``max_steps`` reached); with ``False``
-      the best safe iterate is returned and ``result.result`` says what happened.
+      the best safe iterate is returned and ``status`` says what happened.
       When the unconstrained optimum lies outside ``max_radius`` the parametrisation
       only approaches the bound asymptotically, so expect ``max_steps`` to be reached
       there: use ``throw=False`` (the returned iterate is still stable and no worse).
@@ -634,7 +406,7 @@ def refine(
     U, Y, mask, x0 = _prepare(model, u, y, x0)
     constrained = max_radius is not None and "A" in fit
     if constrained and _is_concrete(model.A):
-        rho0 = float(model.spectral_radius())
+        rho0 = float(np.max(np.abs(np.linalg.eigvals(np.asarray(model.A))), initial=0.0))
         if rho0 > float(max_radius):
             raise ValueError(
                 f"refine: model has spectral radius {rho0:.6g} > max_radius={max_radius}; pass a stable "
@@ -647,15 +419,15 @@ def refine(
         Y,
         mask,
         x0,
-        radius,
-        jnp.asarray(float(regularisation), jnp.float64),
-        fit,
-        constrained,
-        bool(normalise),
-        solver,
-        max_steps,
-        float(rtol),
-        float(atol),
-        float(ftol),
-        bool(throw),
+        max_radius=radius,
+        regularisation=jnp.asarray(float(regularisation), jnp.float64),
+        fit=fit,
+        constrained=constrained,
+        normalise=bool(normalise),
+        solver=solver,
+        max_steps=max_steps,
+        rtol=float(rtol),
+        atol=float(atol),
+        ftol=float(ftol),
+        throw=bool(throw),
     )

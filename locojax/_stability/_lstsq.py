@@ -99,6 +99,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from .._lyapunov import stein
 from .._sequential import lapack_map
 from ._sqp import finite_or_zero, restore, sqp
 
@@ -147,26 +148,6 @@ def _mm(a, b):
     return jnp.matmul(a, b, precision=_HIGHEST)
 
 
-def _stein(A: Float[Array, "n n"]) -> Float[Array, "n n"]:
-    """P = sum_k A^k (A^T)^k, the solution of P - A P A^T = I (rho(A) < 1).
-
-    Smith's doubling iteration, P <- P + A_j P A_j^T, A_j <- A_j^2: after j steps it
-    has summed 2^j terms, so ~50 steps reach rho^(2^50) ~ 0 even for rho = 1 - 1e-12.
-    """
-    n = A.shape[0]
-
-    def cond(c):
-        k, Ak, _ = c
-        return (k < 64) & (jnp.max(jnp.abs(Ak)) > 1e-30)
-
-    def body(c):
-        k, Ak, P = c
-        return k + 1, _mm(Ak, Ak), P + _mm(_mm(Ak, P), Ak.T)
-
-    _, _, P = jax.lax.while_loop(cond, body, (0, A, jnp.eye(n, dtype=A.dtype)))
-    return 0.5 * (P + P.T)
-
-
 def _certified_shrink(A, r_in, r):
     """(s A, P) for the largest s in {1, 1 - 1e-5, 1 - 1e-4, 1 - 1e-3, 1 - 1e-2} whose
     Stein certificate P (of s A / r_in) passes :func:`_certify` in float64.
@@ -179,7 +160,7 @@ def _certified_shrink(A, r_in, r):
 
     def attempt(j):
         s = jnp.where(j == 0, 1.0, 1.0 - 10.0 ** (j - 6.0))
-        P = _stein(s * A / r_in)
+        P = stein(s * A / r_in)
         return s * A, P, _certify(s * A, P, r) & jnp.all(jnp.isfinite(P))
 
     def cond(c):
@@ -400,7 +381,7 @@ def _stable_lstsq_jit(X, Y, max_radius, solver="sqp"):
         A_clip = jnp.real(jnp.linalg.solve(V.T, (V * lam_c[None, :]).T).T)  # V diag(lam_c) V^-1
         stein_cands = [A_pol, A_clip, A_scale]
         cands = [A_opt] + stein_cands
-        Ps = [P_opt] + [_stein(jnp.where(jnp.isfinite(a), a, 0.0) / r_in) for a in stein_cands]
+        Ps = [P_opt] + [stein(jnp.where(jnp.isfinite(a), a, 0.0) / r_in) for a in stein_cands]
         if solver == "sqp":
             A_sqp, P_sqp = _certified_shrink(A_sqp, r_in, r)
             cands, Ps = cands + [A_sqp], Ps + [P_sqp]
@@ -416,7 +397,7 @@ def _stable_lstsq_jit(X, Y, max_radius, solver="sqp"):
         return cands[best], Ps[best], jnp.asarray(it, jnp.int32)
 
     def keep_ls(_):
-        return A_ls, _stein(A_ls / r_in), jnp.zeros((), jnp.int32)
+        return A_ls, stein(A_ls / r_in), jnp.zeros((), jnp.int32)
 
     if solver in ("sqp", "fista"):
         # No lax.cond here: XLA on the CPU runs a while loop nested in a conditional about
