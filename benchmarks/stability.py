@@ -516,7 +516,7 @@ def main():
     def loco(solver):
         def f(X, Y, r):
             res = locojax.stable_lstsq(X, Y, r, solver=solver)
-            return np.asarray(res.A), {"iterations": int(res.iterations)}
+            return np.asarray(res.A), {"iterations": int(res.stats["num_steps"])}
 
         return f
 

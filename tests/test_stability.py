@@ -115,7 +115,7 @@ def test_sqp_reaches_a_kkt_point():
             found += 1
             res = locojax.stable_lstsq(X, Y, 1.0)
             assert bool(res.certified)
-            if int(res.iterations) <= _stability_sqp.MAXITER:
+            if int(res.stats["num_steps"]) <= _stability_sqp.MAXITER:
                 converged += 1
                 assert _kkt_residual(X, Y, np.asarray(res.A), 1.0) < 1e-3
     assert converged >= 12
@@ -169,7 +169,7 @@ def test_unchanged_when_already_stable():
     assert np.max(np.abs(np.linalg.eigvals(A_ls))) < 0.9
     res = locojax.stable_lstsq(X, Y, max_radius=0.999)
     assert bool(res.was_stable)
-    assert int(res.iterations) == 0
+    assert int(res.stats["num_steps"]) == 0
     np.testing.assert_allclose(np.asarray(res.A), A_ls, rtol=1e-10, atol=1e-12)
     _check_certificate(res.A, res.P, 0.999)
     assert abs(float(res.relative_increase)) < 1e-12
@@ -264,6 +264,11 @@ def test_po_moesp_stable():
         pytest.fail("no unstable unconstrained estimate found")
     fixed = po_moesp(u, y, order=6, horizon=12, stable=True, max_radius=r)
     assert np.max(np.abs(np.linalg.eigvals(np.asarray(fixed.model.A)))) <= r
+    # the certificate travels with the result: r^2 P - A P A^T > 0 for the shift-equation A
+    cert = fixed.stability
+    assert free.stability is None and bool(cert.certified) and not bool(cert.was_stable)
+    Ab, P = np.asarray(cert.A), np.asarray(cert.P)
+    assert np.linalg.eigvalsh(r**2 * P - Ab @ P @ Ab.T).min() > 0 and np.linalg.eigvalsh(P).min() > 0
 
     # already stable: stable=True changes nothing
     A, B, C = _oscillators(rng, [0.5, 0.6, 0.7])
@@ -272,6 +277,7 @@ def test_po_moesp_stable():
     a = po_moesp(u, y, order=6, horizon=12)
     b = po_moesp(u, y, order=6, horizon=12, stable=True, max_radius=r)
     assert np.max(np.abs(np.linalg.eigvals(np.asarray(a.model.A)))) < r
+    assert b.stability is None  # nothing was solved
     for name in ("A", "B", "C", "D"):
         np.testing.assert_array_equal(np.asarray(getattr(a.model, name)), np.asarray(getattr(b.model, name)))
 

@@ -48,6 +48,7 @@ from ._hankel import (
     hankel_gram_padded,
     pad_rows,
 )
+from .._stability import StableLstsqResult, stable_lstsq
 from .._statespace import StateSpace
 from ._x0 import x0_host, x0_masked
 
@@ -80,6 +81,10 @@ class PoMoespResult(eqx.Module):
             on channels scaled to unit RMS; plot them to choose an order.
         order: the model order n.
         horizon: the number of block rows s.
+        stability: with ``stable=True``, the `StableLstsqResult` of the constrained
+            shift equation (its ``certified`` flag, Lyapunov certificate ``P`` and the
+            residual price of the bound); ``None`` when ``stable=False`` or when the
+            least-squares A already met ``max_radius`` (concrete data: nothing solved).
     """
 
     model: StateSpace
@@ -87,6 +92,7 @@ class PoMoespResult(eqx.Module):
     singular_values: Float[Array, " values"]
     order: int = eqx.field(static=True)
     horizon: int = eqx.field(static=True)
+    stability: StableLstsqResult | None = None
 
 
 def _is_traced(*arrays) -> bool:
@@ -416,17 +422,17 @@ def _po_moesp_host_steps(us, ys, su, sy, order, s, stable, max_radius, feedthrou
         return (A_, B_, C_, D_), x0_host(A_, B_, C_, D_, u0, y0)
 
     mats, x0 = finish(A)
+    certificate = None
     if stable and n:
         radius = np.abs(np.linalg.eigvals(A)).max()
         if radius > max_radius:
-            from .._stability import stable_lstsq  # lazy: the stability module is optional here
-
-            A = np.asarray(stable_lstsq(gamma[:-p], gamma[p:], max_radius).A, np.float64)
+            certificate = stable_lstsq(gamma[:-p], gamma[p:], max_radius)
+            A = np.asarray(certificate.A, np.float64)
             mats, x0 = finish(A)
     # device_put, not jnp.asarray: the latter compiles a small program per new shape.
     model = StateSpace(*jax.device_put(mats))
     x0, S = jax.device_put((x0, S))
-    return PoMoespResult(model=model, x0=x0, singular_values=S, order=n, horizon=s)
+    return PoMoespResult(model=model, x0=x0, singular_values=S, order=n, horizon=s, stability=certificate)
 
 
 def _select_order(sv: np.ndarray, s: int) -> int:
@@ -456,7 +462,7 @@ def po_moesp(
     stable: bool = False,
     max_radius: float = 0.999,
     feedthrough: bool = True,
-    scale: bool = True,
+    normalise: bool = True,
     x0_samples: int | None = 1000,
 ) -> PoMoespResult:
     r"""Identify x_{t+1} = A x_t + B u_t, y_t = C x_t + D u_t by PO-MOESP (method.md eq. 5-16).
@@ -482,7 +488,7 @@ def po_moesp(
             for it. A within the bound is left unchanged.
         max_radius: the spectral-radius bound used with ``stable=True``.
         feedthrough: estimate D (default). False forces D = 0.
-        scale: scale every channel to unit RMS over all experiments before identifying
+        normalise: scale every channel to unit RMS over all experiments before identifying
             (better conditioning; undone in the returned model). The singular values are
             those of the scaled data.
         x0_samples: x0 of each experiment is estimated (eq. 16) from its first
@@ -490,7 +496,7 @@ def po_moesp(
 
     Returns:
         :class:`PoMoespResult` with ``model``, ``x0`` (K, n), ``singular_values``,
-        ``order`` and ``horizon``.
+        ``order``, ``horizon`` and ``stability``.
 
     Raises:
         ValueError: mismatched lengths or channel counts, too few samples for the
@@ -553,7 +559,7 @@ def po_moesp(
                 raise ValueError(f"po_moesp: y{where} contains NaN or inf; clean or interpolate the output")
         warn_constant_outputs(ys)
     xp = jnp if traced else np  # tiny arrays: host numpy avoids dispatching eager kernels
-    if scale:
+    if normalise:
         total = float(sum(lengths))
         rms_u = xp.sqrt(sum(xp.asarray(st[2]) for st in stats) / total)
         rms_y = xp.sqrt(sum(xp.asarray(st[3]) for st in stats) / total)
@@ -598,15 +604,15 @@ def po_moesp(
     model = _model(L, Uo, A, C, su, sy, s, m, p, bool(feedthrough))
     x0 = _x0_all(model, x0_data, traced)
 
+    certificate = None
     if stable:
-        from .._stability import stable_lstsq  # lazy: the stability module is optional here
-
         radius = model.spectral_radius()
         if traced or float(radius) > max_radius:
-            A = stable_lstsq(*shift, max_radius).A
+            certificate = stable_lstsq(*shift, max_radius)
+            A = certificate.A
             if traced:
                 A = jnp.where(radius > max_radius, A, model.A)
             model = _model(L, Uo, A, C, su, sy, s, m, p, bool(feedthrough))
             x0 = _x0_all(model, x0_data, traced)
 
-    return PoMoespResult(model=model, x0=x0, singular_values=S, order=n, horizon=s)
+    return PoMoespResult(model=model, x0=x0, singular_values=S, order=n, horizon=s, stability=certificate)

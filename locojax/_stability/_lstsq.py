@@ -125,8 +125,8 @@ class StableLstsqResult(eqx.Module):
         was_stable: True when A_ls already satisfied the bound and was returned unchanged.
         certified: True when the certificate inequalities were verified in float64
             (smallest eigenvalues of P and of r^2 P - A P A^T both positive).
-        iterations: solver steps used: SQP steps plus, where it fell back, the
-            projected-gradient steps (0 on the unchanged path).
+        stats: ``{"num_steps": solver steps used}``: SQP steps plus, where it fell back,
+            the projected-gradient steps (0 on the unchanged path).
     """
 
     A: Float[Array, "states states"]
@@ -135,7 +135,7 @@ class StableLstsqResult(eqx.Module):
     residual_ls: Float[Array, ""]
     was_stable: Bool[Array, ""]
     certified: Bool[Array, ""]
-    iterations: Int[Array, ""]
+    stats: dict
 
     @property
     def relative_increase(self) -> Float[Array, ""]:
@@ -415,7 +415,7 @@ def _stable_lstsq_jit(X, Y, max_radius, solver="sqp"):
         residual_ls=s * jnp.sqrt(res_ls2),
         was_stable=was_stable,
         certified=_certify(A, P, r),
-        iterations=jnp.asarray(it, jnp.int32),
+        stats={"num_steps": jnp.asarray(it, jnp.int32)},
     )
 
 
