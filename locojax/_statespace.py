@@ -10,6 +10,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from . import _checks
+
 _HIGHEST = jax.lax.Precision.HIGHEST
 
 
@@ -70,10 +72,7 @@ class StateSpace(eqx.Module):
 
 
 def _check_signal(model: StateSpace, u, x0):
-    if u.ndim != 2 or u.shape[1] != model.ninputs:
-        raise ValueError(
-            f"simulate: u must have shape (time, {model.ninputs}) for this model, got {u.shape}"
-        )
+    _checks.signal("simulate", "u", u, model.ninputs, hint=" for this model")
     if x0 is not None and x0.shape != (model.nstates,):
         raise ValueError(f"simulate: x0 must have shape ({model.nstates},), got {x0.shape}")
 

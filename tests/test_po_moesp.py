@@ -434,9 +434,9 @@ def _ok_data(T=100, m=1, p=2):
 @pytest.mark.parametrize(
     "make,match",
     [
-        (lambda u, y: ([u, u[:50]], [y, y[:40]]), "u .*50 samples but y has 40"),
-        (lambda u, y: ([u, u[:, :0]], [y, y]), "u \\(experiment 1\\) has 0 channels"),
-        (lambda u, y: ([u, u], [y, y[:, :1]]), "y \\(experiment 1\\) has 1 channels"),
+        (lambda u, y: ([u, u[:50]], [y, y[:40]]), "u\\[1\\] has 50 samples but y\\[1\\] has 40"),
+        (lambda u, y: ([u, u[:, :0]], [y, y]), "u\\[1\\] has 0 channels"),
+        (lambda u, y: ([u, u], [y, y[:, :1]]), "y\\[1\\] has 1 channels"),
         (lambda u, y: (u[:90], y), "u has 90 samples but y has 100"),
         (lambda u, y: ([u], [y, y]), "u has 1 experiments but y has 2"),
         (lambda u, y: (u, [y]), "both be arrays"),

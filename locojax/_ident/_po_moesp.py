@@ -40,6 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .. import _checks
 from .._checks import warn_constant_outputs
 from ._hankel import (
     TRACE_COUNT,
@@ -95,53 +96,19 @@ class PoMoespResult(eqx.Module):
     stability: StableLstsqResult | None = None
 
 
-def _is_traced(*arrays) -> bool:
-    return any(isinstance(a, jax.core.Tracer) for a in arrays)
-
-
 def _as_experiments(u, y) -> tuple[list, list]:
     """Normalise (u, y) to two equal-length lists of float64 (T_k, m) / (T_k, p) arrays."""
-    multi_u = isinstance(u, Sequence) and not isinstance(u, str)
-    multi_y = isinstance(y, Sequence) and not isinstance(y, str)
-    if multi_u != multi_y:
-        raise ValueError(
-            "po_moesp: u and y must both be arrays (one experiment) or both be sequences of "
-            f"arrays (one per experiment); got u as {type(u).__name__} and y as {type(y).__name__}"
-        )
-    us = list(u) if multi_u else [u]
-    ys = list(y) if multi_y else [y]
-    if len(us) == 0:
-        raise ValueError("po_moesp: u and y must contain at least one experiment")
-    if len(us) != len(ys):
-        raise ValueError(
-            f"po_moesp: u has {len(us)} experiments but y has {len(ys)}; pass one (u, y) pair per experiment"
-        )
+    us, ys, multi = _checks.experiment_lists("po_moesp", u, y)
     # Concrete data stay numpy (the host path never hands them to XLA); tracers stay jnp.
-    us = [jnp.asarray(a, jnp.float64) if isinstance(a, jax.core.Tracer) else np.asarray(a, np.float64) for a in us]
-    ys = [jnp.asarray(a, jnp.float64) if isinstance(a, jax.core.Tracer) else np.asarray(a, np.float64) for a in ys]
+    us = [jnp.asarray(a, jnp.float64) if _checks.is_traced(a) else np.asarray(a, np.float64) for a in us]
+    ys = [jnp.asarray(a, jnp.float64) if _checks.is_traced(a) else np.asarray(a, np.float64) for a in ys]
     for k, (uk, yk) in enumerate(zip(us, ys)):
-        where = f" (experiment {k})" if multi_u else ""
-        if yk.ndim != 2:
-            raise ValueError(f"po_moesp: y{where} must be 2-D (time, outputs), got shape {yk.shape}")
-        if uk.ndim != 2:
-            raise ValueError(
-                f"po_moesp: u{where} must be 2-D (time, inputs), got shape {uk.shape}; "
-                "use shape (time, 0) for an autonomous system"
-            )
-        if uk.shape[0] != yk.shape[0]:
-            raise ValueError(
-                f"po_moesp: u{where} has {uk.shape[0]} samples but y has {yk.shape[0]}; they must match"
-            )
-        if uk.shape[1] != us[0].shape[1]:
-            raise ValueError(
-                f"po_moesp: u (experiment {k}) has {uk.shape[1]} channels but experiment 0 has "
-                f"{us[0].shape[1]}; all experiments need the same inputs"
-            )
-        if yk.shape[1] != ys[0].shape[1]:
-            raise ValueError(
-                f"po_moesp: y (experiment {k}) has {yk.shape[1]} channels but experiment 0 has "
-                f"{ys[0].shape[1]}; all experiments need the same outputs"
-            )
+        tag = f"[{k}]" if multi else ""
+        _checks.signal("po_moesp", f"y{tag}", yk, what="outputs")
+        _checks.signal("po_moesp", f"u{tag}", uk, what="inputs", hint="; use shape (time, 0) for an autonomous system")
+        _checks.same_length("po_moesp", f"u{tag}", uk, f"y{tag}", yk)
+        _checks.same_channels("po_moesp", "u", uk, us[0], k)
+        _checks.same_channels("po_moesp", "y", yk, ys[0], k)
     if ys[0].shape[1] == 0:
         raise ValueError("po_moesp: y must have at least one output channel")
     return us, ys
@@ -504,7 +471,7 @@ def po_moesp(
             ``jax.jit`` the NaN/inf check is an ``eqx.error_if`` runtime error).
     """
     us, ys = _as_experiments(u, y)
-    traced = _is_traced(*us, *ys)
+    traced = _checks.is_traced(*us, *ys)
     m, p = us[0].shape[1], ys[0].shape[1]
     q = m + p
     lengths = [uk.shape[0] for uk in us]

@@ -6,18 +6,17 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from .. import _checks
 from .._statespace import StateSpace
 
 _HIGHEST = jax.lax.Precision.HIGHEST
 
 
 def _check(model, u, y):
-    if y.ndim != 2 or y.shape[1] != model.noutputs:
-        raise ValueError(f"estimate_x0: y must have shape (time, {model.noutputs}), got {y.shape}")
-    if u.ndim != 2 or u.shape != (y.shape[0], model.ninputs):
-        raise ValueError(
-            f"estimate_x0: u must have shape ({y.shape[0]}, {model.ninputs}) (same length as y), got {u.shape}"
-        )
+    _checks.signal("estimate_x0", "y", y, model.noutputs)
+    _checks.signal("estimate_x0", "u", u, model.ninputs, hint=" (same length as y)")
+    if u.shape[0] != y.shape[0]:
+        raise ValueError(f"estimate_x0: u must have the same length as y: u has {u.shape[0]} samples, y has {y.shape[0]}")
 
 
 def x0_masked(

@@ -62,6 +62,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
+from .. import _checks
 from .._ident._x0 import x0_masked
 from .._lyapunov import stein
 from .._sequential import lapack_map
@@ -101,46 +102,23 @@ class RefineResult(eqx.Module):
 # ---------------------------------------------------------------- input handling
 
 
-def _is_concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)
-
-
-def _experiments(arg, name: str) -> list:
-    if isinstance(arg, (list, tuple)):
-        if len(arg) == 0:
-            raise ValueError(f"refine: {name} is an empty sequence; pass at least one experiment")
-        return [jnp.asarray(a) for a in arg]
-    return [jnp.asarray(arg)]
-
-
-def _check_finite(x, name: str):
-    if _is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):
-        raise ValueError(f"refine: {name} contains NaN or inf; clean or interpolate the data first")
-
-
 def _prepare(model, u, y, x0):
     if not isinstance(model, StateSpace):
         raise ValueError(f"refine: model must be a locojax.StateSpace, got {type(model).__name__}")
-    if isinstance(u, (list, tuple)) != isinstance(y, (list, tuple)):
-        raise ValueError("refine: u and y must both be arrays (one experiment) or both sequences (one per experiment)")
-    us, ys = _experiments(u, "u"), _experiments(y, "y")
-    if len(us) != len(ys):
-        raise ValueError(f"refine: u has {len(us)} experiments but y has {len(ys)}; pass one (u, y) pair per experiment")
+    us, ys, multi = _checks.experiment_lists("refine", u, y)
+    us, ys = [jnp.asarray(a) for a in us], [jnp.asarray(a) for a in ys]
     n, m, p = model.nstates, model.ninputs, model.noutputs
     for k, (uk, yk) in enumerate(zip(us, ys)):
-        tag = f"[{k}]" if isinstance(u, (list, tuple)) else ""
-        if uk.ndim != 2 or uk.shape[1] != m:
-            raise ValueError(f"refine: u{tag} must have shape (time, {m}) for this model, got {uk.shape}")
-        if yk.ndim != 2 or yk.shape[1] != p:
-            raise ValueError(f"refine: y{tag} must have shape (time, {p}) for this model, got {yk.shape}")
-        if uk.shape[0] != yk.shape[0]:
-            raise ValueError(f"refine: u{tag} has {uk.shape[0]} samples but y{tag} has {yk.shape[0]}; they must match")
+        tag = f"[{k}]" if multi else ""
+        _checks.signal("refine", f"u{tag}", uk, m, hint=" for this model")
+        _checks.signal("refine", f"y{tag}", yk, p, hint=" for this model")
+        _checks.same_length("refine", f"u{tag}", uk, f"y{tag}", yk)
         if uk.shape[0] < 1:
             raise ValueError(f"refine: u{tag} and y{tag} are empty")
-        _check_finite(uk, f"u{tag}")
-        _check_finite(yk, f"y{tag}")
+        _checks.finite("refine", f"u{tag}", uk)
+        _checks.finite("refine", f"y{tag}", yk)
     for name in ("A", "B", "C", "D"):
-        _check_finite(getattr(model, name), f"model.{name}")
+        _checks.finite("refine", f"model.{name}", getattr(model, name))
     K, T = len(us), max(uk.shape[0] for uk in us)
     # Pad to a common length and mask: the simulation is causal, so samples past
     # an experiment's end never influence its earlier residuals.
@@ -153,11 +131,8 @@ def _prepare(model, u, y, x0):
             x0 = jnp.broadcast_to(x0, (K, n))
         if x0.shape != (K, n):
             raise ValueError(f"refine: x0 must be None, shape ({n},) or ({K}, {n}) (experiments, states), got {x0.shape}")
-        _check_finite(x0, "x0")
+        _checks.finite("refine", "x0", x0)
     return U, Y, mask, x0
-
-
-# ---------------------------------------------------------------- maths
 
 
 # ---------------------------------------------------------------- the jitted core
@@ -405,7 +380,7 @@ def refine(
         raise ValueError(f"refine: regularisation must be a finite number >= 0, got {regularisation!r}")
     U, Y, mask, x0 = _prepare(model, u, y, x0)
     constrained = max_radius is not None and "A" in fit
-    if constrained and _is_concrete(model.A):
+    if constrained and not _checks.is_traced(model.A):
         rho0 = float(np.max(np.abs(np.linalg.eigvals(np.asarray(model.A))), initial=0.0))
         if rho0 > float(max_radius):
             raise ValueError(

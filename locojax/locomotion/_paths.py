@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .. import _checks
 from ._limits import check_segments_size, check_synthesis_size, polygon_length
 
 # Dense tracing step of the ground-plane curve before arc-length resampling. The linear
@@ -595,13 +596,7 @@ def split_path(
 
     Returns ``(main, zigzag)``, numpy float64 arrays of the shape of ``path``.
     """
-    x = np.asarray(path, dtype=np.float64)
-    if x.ndim != 2 or x.shape[1] != 3:
-        raise ValueError(f"path must have shape (time, 3), got {x.shape}")
-    if x.shape[0] < 4:
-        raise ValueError(f"path needs at least 4 samples to be filtered, got {x.shape[0]}")
-    if not np.all(np.isfinite(x)):
-        raise ValueError("path contains non-finite values")
+    x = _checks.path("split_path", path)
     if not (fps > 0 and 0 < cutoff_hz < fps / 2):
         raise ValueError(f"cutoff_hz must be in (0, fps/2) = (0, {fps / 2}), got {cutoff_hz}")
     import scipy.signal  # lazy: importing it costs about as much as importing jax

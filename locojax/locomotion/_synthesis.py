@@ -10,6 +10,7 @@ from jaxtyping import Array, Float
 
 from . import chains as _chains
 from .. import rotations as _rot
+from .. import _checks
 from .._statespace import StateSpace, simulate
 from .._ident import estimate_x0
 from ..io import Motion
@@ -152,17 +153,6 @@ def _resample(x: np.ndarray, src_fps: float, dst_fps: float) -> np.ndarray:
     return out.reshape((len(t_dst),) + x.shape[1:])
 
 
-def _check_path(path, name="path") -> np.ndarray:
-    p = np.asarray(path, np.float64)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise ValueError(f"{name} must be a (time, 3) array of pelvis positions in metres, got shape {p.shape}")
-    if p.shape[0] < 4:
-        raise ValueError(f"{name} needs at least 4 samples, got {p.shape[0]}")
-    if not np.all(np.isfinite(p)):
-        raise ValueError(f"{name} contains NaN or inf")
-    return p
-
-
 def check_speed(model: LocomotionModel, main, *, real: bool = False) -> None:
     """ValueError unless the walking speed of ``main`` (m/s) is one the model can walk:
     the speeds it was identified on, widened by ``_gait.SPEED_MARGIN`` at either end (the
@@ -195,7 +185,7 @@ def synthesize(
     Returns a :class:`Motion` on the model's skeleton. ValueError for a malformed path
     or speeds outside what the model can walk (`check_speed`).
     """
-    p = _check_path(path)
+    p = _checks.path("synthesize", path)
     main, full = (split_path(p, model.fps)[0], p) if real else (p, None)
     check_speed(model, main, real=real)
     motion = walk(model, main, full, fps)
@@ -259,7 +249,7 @@ def synthesize_batch(
         raise ValueError(f"chunk must be a positive int (paths per chunk) or None, got {chunk!r}")
     for k, p in enumerate(np.asarray(paths)):
         try:
-            check_speed(model, _check_path(p))
+            check_speed(model, _checks.path("", p))
         except ValueError as e:
             raise ValueError(f"paths[{k}]: {e}") from None
     cast = jax.tree_util.tree_map(lambda a: a.astype(dtype) if eqx.is_inexact_array(a) else a, model)
