@@ -31,11 +31,11 @@ jax.config.update("jax_compilation_cache_dir", sys.argv[1])
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
 
-from importlib.metadata import version  # noqa: E402
+from importlib.metadata import version
 
-import numpy as np  # noqa: E402
-import jax_sysid._model as _jsm  # noqa: E402
-from jax_sysid.models import LinearModel  # noqa: E402
+import numpy as np
+import jax_sysid._model as _jsm
+from jax_sysid.models import LinearModel
 
 _RECORD = {"t0": 0.0, "times": [], "iterates": [], "keep": False}
 _orig_lbfgs_callback = _jsm.lbfgs_callback

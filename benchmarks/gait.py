@@ -51,7 +51,7 @@ import numpy as np
 
 import locojax
 from locojax import io
-from locojax._datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir
+from locojax.datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir
 from locojax.locomotion import (
     DEFAULT_PRESET,
     LocomotionModel,
@@ -295,7 +295,7 @@ def loo(recs: dict, presets, held_out=None) -> None:
             model = identify_locomotion(train, preset=preset)
             t_id = time.perf_counter() - t0
             try:
-                r = evaluate(model, [motions[k]])
+                r = evaluate(model, [motions[k]]).to_dict()
             except ValueError as e:  # e.g. a trial the model refuses to walk (its speed range)
                 print(f"| {preset} | {name} | {SUBJECT_16[name]} | evaluate refused: {e} |" + " |" * 13 + f" {t_id:.1f} |",
                       flush=True)

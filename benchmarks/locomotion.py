@@ -47,22 +47,22 @@ CORES = _bench.pin(_bench.cores_arg())
 if len(CORES) == 1:
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
-import argparse  # noqa: E402
-import dataclasses  # noqa: E402
-import pathlib  # noqa: E402
-import statistics  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
+import argparse
+import dataclasses
+import pathlib
+import statistics
+import subprocess
+import sys
+import time
 
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
+import jax
+import numpy as np
 
-import locojax  # noqa: E402
-from locojax.locomotion import chains as _chains  # noqa: E402
-from locojax import io  # noqa: E402
-from locojax._datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir, subject_07  # noqa: E402
-from locojax.locomotion import (  # noqa: E402
+import locojax
+from locojax.locomotion import chains as _chains
+from locojax import io
+from locojax.datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir, subject_07
+from locojax.locomotion import (
     PRESETS,
     chain_vaf,
     evaluate,
@@ -113,7 +113,7 @@ def loo(motions, names, preset, refine):
     for k in range(len(motions)):
         train = [m for j, m in enumerate(motions) if j != k]
         model = identify_locomotion(train, preset=preset, refine=refine)
-        r = evaluate(model, [motions[k]])
+        r = evaluate(model, [motions[k]]).to_dict()
         rows.append((names[k], r))
     return rows
 
@@ -248,7 +248,7 @@ def main(argv=None):
             for group, trials16 in SUBJECT_16.items():
                 res = []
                 for t16 in trials16:
-                    r = evaluate(model, [io.read_amc(pathlib.Path(data) / "16" / f"{t16}.amc", asf16)])
+                    r = evaluate(model, [io.read_amc(pathlib.Path(data) / "16" / f"{t16}.amc", asf16)]).to_dict()
                     r["stable"] = model.is_stable()
                     res.append((t16, r))
                 print(table_row(f"{preset.name}: {group}", refine, [r for _, r in res]))

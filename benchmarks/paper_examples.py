@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 from locojax import io
-from locojax._datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir
+from locojax.datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir
 from locojax.locomotion import (
     foot_skate,
     load_pretrained,

@@ -39,16 +39,16 @@ CORES = _bench.pin(ARGS.cores)
 if len(CORES) == 1:
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
-import time  # noqa: E402
-import warnings  # noqa: E402
+import time
+import warnings
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
+import jax
+import jax.numpy as jnp
 
-import locojax  # noqa: E402
-from locojax.metrics import vaf  # noqa: E402
+import locojax
+from locojax.metrics import vaf
 
 N_STATES, N_IN, N_OUT, HORIZON = 8, 3, 12, 10
 N_VALID = 5000

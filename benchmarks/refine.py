@@ -55,13 +55,13 @@ CORES = _bench.pin(_bench.cores_arg())
 if len(CORES) == 1:
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import optimistix as optx  # noqa: E402
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
 
-import locojax  # noqa: E402
-from locojax.metrics import vaf  # noqa: E402
+import locojax
+from locojax.metrics import vaf
 
 NOREG = {"rho_x0": 0.0, "rho_th": 0.0}
 HERE = pathlib.Path(__file__).resolve().parent
@@ -129,7 +129,7 @@ def _val_vaf(A, B, C, D, u, y):
 
 def val_vaf(A, B, C, D, u, y):
     """VAF (%) mean over outputs, validation x0 by least squares (eq. 16)."""
-    f = lambda a: jnp.asarray(a, jnp.float64)  # noqa: E731
+    f = lambda a: jnp.asarray(a, jnp.float64)
     return float(_val_vaf(f(A), f(B), f(C), f(D), f(u), f(y)))
 
 

@@ -58,8 +58,8 @@ CORES = _bench.pin(_bench.cores_arg())
 if len(CORES) == 1:
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
-import numpy as np  # noqa: E402
-import scipy.linalg  # noqa: E402
+import numpy as np
+import scipy.linalg
 
 def random_system(rng, n, m, p, rmin=0.9, rmax=0.999, cond=None):
     # lightly damped modes near the unit circle: short noisy data then often gives an unstable LS A
@@ -79,13 +79,17 @@ def random_system(rng, n, m, p, rmin=0.9, rmax=0.999, cond=None):
         V = np.linalg.qr(rng.standard_normal((n, n)))[0]
         T = U @ np.diag(np.geomspace(1.0, cond, n)) @ V
     A = T @ A @ np.linalg.inv(T)
-    B = rng.standard_normal((n, m)); C = rng.standard_normal((p, n)); D = rng.standard_normal((p, m))
+    B = rng.standard_normal((n, m))
+    C = rng.standard_normal((p, n))
+    D = rng.standard_normal((p, m))
     return A, B, C, D
 
 def simulate(A, B, C, D, u):
-    x = np.zeros(A.shape[0]); ys = []
+    x = np.zeros(A.shape[0])
+    ys = []
     for t in range(u.shape[0]):
-        ys.append(C @ x + D @ u[t]); x = A @ x + B @ u[t]
+        ys.append(C @ x + D @ u[t])
+        x = A @ x + B @ u[t]
     return np.array(ys)
 
 def hankel(w, s, j):
@@ -93,7 +97,9 @@ def hankel(w, s, j):
     return np.concatenate([w[i:i + j].T for i in range(s)], axis=0)
 
 def po_moesp_gamma(u, y, n, s):
-    N, m = u.shape; p = y.shape[1]; j = N - 2 * s + 1
+    N, m = u.shape
+    p = y.shape[1]
+    j = N - 2 * s + 1
     Up, Uf = hankel(u, s, j), hankel(u[s:], s, j)
     Yp, Yf = hankel(y, s, j), hankel(y[s:], s, j)
     H = np.concatenate([Uf, Up, Yp, Yf], axis=0)

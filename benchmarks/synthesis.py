@@ -36,20 +36,20 @@ CORES = _bench.pin(_bench.cores_arg())
 if len(CORES) == 1:
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
-import argparse  # noqa: E402
-import resource  # noqa: E402
-import statistics  # noqa: E402
-import time  # noqa: E402
+import argparse
+import resource
+import statistics
+import time
 
-import equinox as eqx  # noqa: E402
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import locojax  # noqa: E402
-from locojax import simulate  # noqa: E402
-from locojax.locomotion import chain_cascade, euler_orders, load_pretrained, path_from_spec, synthesize_batch  # noqa: E402
-from locojax.locomotion._paths import STRIDE_BAND_HZ  # noqa: E402
+import locojax
+from locojax import simulate
+from locojax.locomotion import chain_cascade, euler_orders, load_pretrained, path_from_spec, synthesize_batch
+from locojax.locomotion._paths import STRIDE_BAND_HZ
 
 AXIS = {"X": 0, "Y": 1, "Z": 2}
 
@@ -85,7 +85,7 @@ def numpy_model(model, dtype) -> dict:
         )
     width = 3 + 2 * pre.harmonics  # chain input: [PS exp-map (3); phase features (2H)]
     cas = chain_cascade(model.chains, model.neck_columns, pre, width)
-    f = lambda a: np.asarray(a, dtype)  # noqa: E731
+    f = lambda a: np.asarray(a, dtype)
     osc, ps = model.oscillation, model.ps
     return {
         "osc": (f(osc.model.A), f(osc.model.C), f(osc.y_mean), f(osc.x0)),

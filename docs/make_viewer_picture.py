@@ -22,7 +22,7 @@ sys.path.insert(0, str(REPO / "tests"))
 from _chromium import Browser, find_browser  # noqa: E402
 
 from locojax import io  # noqa: E402
-from locojax._datasets import cmu_data_dir  # noqa: E402
+from locojax.datasets import cmu_data_dir  # noqa: E402
 from locojax.locomotion import load_pretrained, path_from_spec, synthesize  # noqa: E402
 from locojax.viewer import write_html  # noqa: E402
 

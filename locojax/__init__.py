@@ -16,6 +16,7 @@ from ._statespace import simulate as simulate
 from . import metrics as metrics
 from . import rotations as rotations
 from . import io as io
+from . import datasets as datasets
 from ._ident import PoMoespResult as PoMoespResult
 from ._ident import estimate_x0 as estimate_x0
 from ._ident import po_moesp as po_moesp

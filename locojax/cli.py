@@ -23,7 +23,7 @@ import click
 
 from . import locomotion as loco
 from ._atomic import atomic_path
-from ._datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir, subject_16
+from .datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir, subject_16
 from .locomotion import DEFAULT_PRESET, PRESETS
 
 DEFAULT_PATH_SPEC = "line 3; arc 1.5 90; line 2"
@@ -544,7 +544,7 @@ def evaluate(model_path, files, asf, fps, as_json):
     motions = load_trials(files, asf, fps=fps)
     model = _load_model(model_path)
     with _Progress("evaluate", f"{len(motions)} trials"):
-        result = evaluate_model(model, motions)
+        result = evaluate_model(model, motions).to_dict()
     _check_metrics(result)
     if as_json:
         click.echo(json.dumps(_jsonable(result)))
@@ -590,7 +590,7 @@ def demo(data_dir, out_dir, spec):
         click.echo(f"identified in {time.perf_counter() - start:.1f} s")
         held_out = load_trials([str(t) for t in test], str(asf))
         with _Progress("evaluate", test[0].name):
-            result = loco.evaluate(model, held_out)
+            result = loco.evaluate(model, held_out).to_dict()
         result.pop("trials", None)
         click.echo(f"held-out metrics on {test[0].name} (initial states from its first 0.5 s):")
         _print_metrics(_jsonable(result))

@@ -293,7 +293,7 @@ class _FollowStage:
         segs, colours = self._grid(cam)
         self.grid.set_segments(segs)
         self.grid.set_colors(colours)
-        on_ground = lambda p: np.stack([p[:, 0], np.full(len(p), self.ground + 0.002), p[:, 2]], 1)  # noqa: E731
+        on_ground = lambda p: np.stack([p[:, 0], np.full(len(p), self.ground + 0.002), p[:, 2]], 1)
         if self.path is not None:
             self.intended.set_segments(self._polyline(on_ground(self.path[:: max(1, len(self.path) // 400)]), cam))
         step = max(1, t // 400)

@@ -193,7 +193,7 @@ ys_c = [coloured(d[2], k) for d, k in zip(data[:3], ckeys)]
 y_val_c = coloured(y_val, ckeys[3])
 start = locojax.po_moesp(us, ys_c, order=4, horizon=10, stable=True)
 ref = locojax.refine(start.model, us, ys_c, start.x0, max_steps=30 if FAST else 100)
-print(f"training loss {float(ref.initial_loss):.4f} -> {float(ref.loss):.4f} in {int(ref.stats["num_steps"])} steps")
+print(f"training loss {float(ref.initial_loss):.4f} -> {float(ref.loss):.4f} in {int(ref.stats['num_steps'])} steps")
 print(f"max pole error: PO-MOESP {pole_error(start.model):.4f}, refined {pole_error(ref.model):.4f}")
 
 # %% [markdown]

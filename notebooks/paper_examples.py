@@ -42,7 +42,7 @@ import numpy as np
 
 from locojax import io as lio
 from locojax import rotations as rot
-from locojax._datasets import cmu_data_dir
+from locojax.datasets import cmu_data_dir
 from locojax.locomotion import (
     foot_skate,
     load_pretrained,

@@ -4,14 +4,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import locojax
 from locojax.locomotion import Block
+
+from helpers import CompileCounter, random_system
+
+_COMPILES = CompileCounter()
 
 
 def _block(rng, n=4, m=3, p=2):
-    A = rng.standard_normal((n, n))
-    A *= 0.9 / np.abs(np.linalg.eigvals(A)).max()
-    model = locojax.StateSpace(A, rng.standard_normal((n, m)), rng.standard_normal((p, n)), rng.standard_normal((p, m)))
+    model = random_system(rng, n, m, p, radius=(0.9, 0.9))
     return Block(model, jnp.array(rng.standard_normal(m)), jnp.array(rng.uniform(1, 2, m)),
                  jnp.array(rng.standard_normal(p)), jnp.array(rng.standard_normal(n)))
 
@@ -43,12 +44,7 @@ def test_run_host_compiles_nothing_for_new_lengths():
     rng = np.random.default_rng(1)
     b = _block(rng)
     b.run(rng.standard_normal((10, 3)))
-    names = []
-    listener = lambda e, d, **kw: names.append(kw.get("fun_name")) if e.endswith("backend_compile_duration") else None
-    jax.monitoring.register_event_duration_secs_listener(listener)
-    try:
+    with _COMPILES as compiled:
         for T in (17, 333, 1201):
             b.run(rng.standard_normal((T, 3)), rng.standard_normal(4))
-    finally:
-        jax.monitoring.unregister_event_duration_listener(listener)
-    assert names == []
+    assert compiled.names == []

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-import locojax._datasets as datasets
+import locojax.datasets as datasets
 import locojax.locomotion as loco
 from locojax.cli import cli
 
@@ -114,7 +114,7 @@ def test_demo_without_data(tmp_path, monkeypatch):
     monkeypatch.chdir(work)
     monkeypatch.setenv("LOCOJAX_CMU_DATA", str(empty))
     # a fresh install: the package does not sit beside ../shared/data/cmu
-    monkeypatch.setattr(datasets, "__file__", str(tmp_path / "site" / "locojax" / "_datasets.py"))
+    monkeypatch.setattr(datasets, "__file__", str(tmp_path / "site" / "locojax" / "datasets.py"))
     assert datasets.cmu_data_dir() is None
     result = _run(["demo"], env={"LOCOJAX_CMU_DATA": str(empty)})
     assert result.exit_code == 0, result.output

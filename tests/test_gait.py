@@ -31,7 +31,7 @@ def _synthetic_trial(rng, v, f, seconds=4.0, phi0=0.3):
 def gait():
     rng = np.random.default_rng(0)
     speeds = [0.8, 1.0, 1.2, 1.4, 1.7]
-    law = lambda v: 0.9 * (v / 1.2) ** 0.45  # noqa: E731
+    law = lambda v: 0.9 * (v / 1.2) ** 0.45
     trials = [_synthetic_trial(rng, v, law(v), phi0=0.1 * k) for k, v in enumerate(speeds)]
     return _gait.fit_gait(*(list(x) for x in zip(*trials)), FPS, harmonics=3), law
 

@@ -298,14 +298,14 @@ def test_evaluate_reports_synthesis_beside_the_recording(cmu_dir):
     model = load_pretrained()
     trial = io.read_amc(cmu_dir / "16" / "16_17.amc", cmu_dir / "16" / "16.asf")
     res = evaluate(model, [trial])
-    row = res["trials"][0]["synthesis"]
+    row = res.trials[0].synthesis
     assert set(row) == {k + s for k in SYNTHESIS_GAIT_KEYS for s in ("", "_recorded")}
     rec = gait_statistics(trial)
     art = gait_statistics(synthesize(model, trial_signals(trial, model.spec).main, cleanup=False))
     for k in SYNTHESIS_GAIT_KEYS:
         assert row[k + "_recorded"] == getattr(rec, k)
         assert row[k] == pytest.approx(getattr(art, k), rel=1e-6, abs=1e-9)
-    assert res["synthesis"] == row  # one trial: the mean is that trial
+    assert res.synthesis == row  # one trial: the mean is that trial
     assert row["lean_into_turns_recorded"] > 0.5  # a 90-degree left turn, leaning in
 
 

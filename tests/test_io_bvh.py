@@ -139,7 +139,7 @@ def test_synthetic_orders_position_channels_and_whitespace(tmp_path):
     assert m.skeleton.parents == (-1, 0, 1, 0)
     assert m.frame_time == 0.04 and m.n_frames == 2
     data = np.array([[1, 2, 3, 10, 20, 30, 40, 50, 60, -1.5, 70], [0, 0, 0, 0, 0, 0, -30, 0, 89.9, -4, -120]], float)
-    R = lambda order, v: Rotation.from_euler(order, v, degrees=True).as_matrix()  # noqa: E731
+    R = lambda order, v: Rotation.from_euler(order, v, degrees=True).as_matrix()
     for t in range(2):
         d = data[t]
         np.testing.assert_allclose(m.rotations[t, 0], R("YXZ", d[3:6]), atol=1e-12)

@@ -44,7 +44,7 @@ def test_cut_file_reads(tmp_path, cmu_dir):
 def test_bvh_errors_name_file_line_and_problem(tmp_path, cmu_dir):
     lines, first = _bvh_lines(cmu_dir)
     p = tmp_path / "bad.bvh"
-    join = lambda ls: "\n".join(ls) + "\n"  # noqa: E731
+    join = lambda ls: "\n".join(ls) + "\n"
     # Truncated mid-frame (the last line cut in half).
     cut = lines[:-1] + [lines[-1][: len(lines[-1]) // 2]]
     _expect(p, join(cut), "truncated", line=first + 6)
@@ -95,7 +95,7 @@ def test_amc_and_asf_errors(tmp_path, cmu_dir):
     end = text.index("4")
     head = text[:end]  # three frames
     p = tmp_path / "bad.amc"
-    join = lambda ls: "\n".join(ls) + "\n"  # noqa: E731
+    join = lambda ls: "\n".join(ls) + "\n"
     assert lio.read_amc(_write(p, join(head)), asf).n_frames == 3
     bad = list(head)
     bad[5] = bad[5].replace("lowerback", "tail")

@@ -319,10 +319,6 @@ def test_real_path_synthesis_paper_example_2(cmu_dir, pretrained):
 # ----------------------------------------------------------------------------- identification
 
 
-def _vaf(y, yhat):
-    return 100 * (1 - np.sum(np.var(y - yhat, axis=0)) / np.sum(np.var(y, axis=0)))
-
-
 def test_identified_model_is_stable(identified):
     r = identified.spectral_radii()
     for k in ("PS",) + CHAIN_NAMES:
@@ -338,28 +334,41 @@ def test_identified_model_is_stable(identified):
 def test_evaluate_held_out(identified, amc07):
     held = amc07[HELD_OUT]
     res = loco.evaluate(identified, [held])
-    for key in ("mean_vaf", "chains", "stable", "foot_skate", "foot_skate_recorded", "path_error"):
-        assert key in res
-    assert set(res["chains"]) == set(CHAIN_NAMES)
-    values = [res["mean_vaf"], res["foot_skate"], res["foot_skate_recorded"], res["path_error"], *res["chains"].values()]
+    d = json.loads(json.dumps(res.to_dict()))  # plain JSON
+    assert {"mean_vaf", "chains", "stable", "foot_skate", "foot_skate_recorded", "path_error", "trials"} <= set(d)
+    assert d["trials"][0]["vaf"] == res.trials[0].vaf
+    assert set(res.chains) == set(CHAIN_NAMES)
+    values = [res.mean_vaf, res.foot_skate, res.foot_skate_recorded, res.path_error, *res.chains.values()]
     assert all(math.isfinite(v) for v in values)
-    assert res["stable"] is True
-    assert res["mean_vaf"] == pytest.approx(np.mean(list(res["chains"].values())))
-    assert 0 <= res["foot_skate"] <= 1 and 0 <= res["foot_skate_recorded"] <= 1
-    assert 0 <= res["path_error"] < 0.2
-    assert res["mean_vaf"] > 40.0
-    # naive baseline, computed here: each chain predicted by its training mean
-    train = [lchains.motion_to_chains(amc07[t], identified.spec) for t in TRAIN]
-    test = lchains.motion_to_chains(held, identified.spec)
+    assert res.stable is True
+    assert res.mean_vaf == pytest.approx(np.mean(list(res.chains.values())))
+    assert 0 <= res.foot_skate <= 1 and 0 <= res.foot_skate_recorded <= 1
+    assert 0 <= res.path_error < 0.2
+    # Baseline, computed here from public functions: the static regression of each
+    # chain's joint angles on [1, cos k phi, sin k phi], k = 1..3, with phi the stride
+    # phase of the pelvis's lateral sway, fitted on the training trials (the best map
+    # from the stride phase alone to a pose, no dynamics). Measured: 80.6, 86.1, 73.2,
+    # 81.2, 67.3 % against the model's 92.4, 92.7, 77.9, 85.3, 75.3 %.
+    def stride_harmonics(motion):
+        data = lchains.motion_to_chains(motion, identified.spec)
+        fps = 1.0 / data.frame_time
+        full = np.asarray(data.pelvis_position)
+        main, _ = loco.split_path(full, fps)
+        sway = np.asarray(loco.path_to_heading_frame(full, fps, loco.heading_from_path(main)))[:, 1]
+        phase = loco.gait_phase(sway, fps)
+        F = np.concatenate([np.ones((len(sway), 1)), np.asarray(loco.phase_features(phase, 3))], axis=1)
+        return F, [np.asarray(c) for c in data.chains]
+
+    train = [stride_harmonics(amc07[t]) for t in TRAIN]
+    F, chains = stride_harmonics(held)
     n_fit = 60
     base = []
     for k in range(5):
-        mean = np.concatenate([np.asarray(d.chains[k]) for d in train]).mean(0)
-        y = np.asarray(test.chains[k])[n_fit:]
-        base.append(_vaf(y, np.broadcast_to(mean, y.shape)))
-    assert max(base) <= 1e-9
+        coef = np.linalg.lstsq(np.concatenate([f for f, _ in train]), np.concatenate([c[k] for _, c in train]), rcond=None)[0]
+        base.append(loco.chain_vaf(chains[k][n_fit:], (F @ coef)[n_fit:]))
     for k, name in enumerate(CHAIN_NAMES):
-        assert res["chains"][name] > base[k] + 20, (name, res["chains"][name], base[k])
+        assert res.chains[name] > base[k], (name, res.chains[name], base[k])
+    assert res.mean_vaf > np.mean(base) + 3.0
 
 
 def test_identified_model_synthesises_along_a_path(identified):
@@ -381,7 +390,7 @@ def test_paper_preset_identifies(amc07, cmu_dir):
     assert model.is_stable()
     assert [b.model.nstates for b in model.chains] == list(loco.PRESETS["paper"].orders[1:6])
     res = loco.evaluate(model, [amc07[HELD_OUT]])
-    assert math.isfinite(res["mean_vaf"]) and res["mean_vaf"] > 0
+    assert math.isfinite(res.mean_vaf) and res.mean_vaf > 0
 
 
 # ----------------------------------------------------------------------------- bad input

@@ -70,7 +70,7 @@ def test_follow_view_of_a_recording_marks_planted_feet(cmu_dir, tmp_path):
         img = render_frame(motion, t)
         height, _ = _figure_height_px(img)
         assert height >= img.shape[0] / 3, (t, height)
-    red = lambda img: int(np.all(np.abs(img.astype(int) - _rgb(CONTACT_COLOUR)) <= 25, axis=-1).sum())  # noqa: E731
+    red = lambda img: int(np.all(np.abs(img.astype(int) - _rgb(CONTACT_COLOUR)) <= 25, axis=-1).sum())
     assert red(render_frame(motion, planted)) > 15
     assert red(render_frame(motion, airborne)) == 0
     # the GIF's shared palette keeps the marks: frame 1 of a GIF at stride `planted`

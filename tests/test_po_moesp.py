@@ -11,25 +11,7 @@ from locojax._ident import _hankel, _po_moesp
 from locojax import markov_parameters, po_moesp, simulate
 from locojax.metrics import vaf
 
-
-def random_system(rng, n, m, p, radius=(0.5, 0.95)):
-    """Random stable MIMO system: a random A rescaled to a random spectral radius."""
-    A = rng.standard_normal((n, n))
-    A *= rng.uniform(*radius) / np.max(np.abs(np.linalg.eigvals(A)))
-    return locojax.StateSpace(
-        A, rng.standard_normal((n, m)), rng.standard_normal((p, n)), rng.standard_normal((p, m))
-    )
-
-
-def simulate_np(model, u, x0=None):
-    """Independent numpy reference of the state recursion."""
-    A, B, C, D = (np.asarray(a) for a in (model.A, model.B, model.C, model.D))
-    x = np.zeros(A.shape[0]) if x0 is None else np.asarray(x0, float)
-    y = np.empty((u.shape[0], C.shape[0]))
-    for t in range(u.shape[0]):
-        y[t] = C @ x + D @ u[t]
-        x = A @ x + B @ u[t]
-    return y
+from helpers import CompileCounter, random_system, simulate_np
 
 
 def sorted_eigs(A):
@@ -62,7 +44,7 @@ def test_gram_equals_explicit_hankel_gram(T, q, s):
     cols = T - 2 * s + 1
     H = np.concatenate([w[i : i + cols].T for i in range(2 * s)], axis=0)
     scale = np.abs(H @ H.T).max()
-    G = np.asarray(_hankel.hankel_gram(jnp.asarray(w), s))  # JAX kernel (traced path)
+    G = np.asarray(jax.jit(_hankel.hankel_gram_padded, static_argnums=2)(jnp.asarray(w), jnp.asarray(T, jnp.int32), s))  # JAX kernel (traced path)
     np.testing.assert_allclose(G, H @ H.T, rtol=1e-12, atol=1e-12 * scale)
     Gh = _hankel.hankel_gram_host(w, s)  # numpy (explicit columns when short, else lagged)
     np.testing.assert_allclose(Gh, H @ H.T, rtol=1e-12, atol=1e-12 * scale)
@@ -293,27 +275,7 @@ def test_multi_experiment_as_good_as_one_long_and_better_than_glued():
 # --------------------------------------------------------------------------- JAX transforms
 
 
-class _CompileCounter:
-    """Counts XLA compilations (jax.monitoring's backend-compile events) while active."""
-
-    def __init__(self):
-        self.names = []
-        self.active = False
-        jax.monitoring.register_event_duration_secs_listener(self._on_event)
-
-    def _on_event(self, event, duration, **kw):
-        if self.active and event == "/jax/core/compile/backend_compile_duration":
-            self.names.append(kw.get("fun_name", "?"))
-
-    def __enter__(self):
-        self.names, self.active = [], True
-        return self
-
-    def __exit__(self, *exc):
-        self.active = False
-
-
-_COMPILES = _CompileCounter()
+_COMPILES = CompileCounter()
 
 
 def test_no_compilation_when_trials_are_added_or_change_length():
@@ -383,14 +345,12 @@ def test_lengths_in_one_bucket_share_one_trace():
     assert _hankel.bucket_length(300) == _hankel.bucket_length(410) >= 410
     rng = np.random.default_rng(8)
     w = rng.standard_normal((410, 3))
-    _hankel.hankel_gram(jnp.asarray(w[:300]), 4)
-    before = dict(_hankel.TRACE_COUNT)
+    kernel = eqx.filter_jit(eqx.debug.assert_max_traces(_hankel.hankel_gram_padded, max_traces=1))
     for T in (300, 371, 410):  # the Gram read at the true end of each zero-padded record
         cols = T - 8 + 1
         H = np.concatenate([w[i : i + cols].T for i in range(8)], axis=0)
-        G = np.asarray(_hankel.hankel_gram(jnp.asarray(w[:T]), 4))
+        G = np.asarray(kernel(_hankel.pad_rows(jnp.asarray(w[:T]), _hankel.bucket_length(T)), jnp.asarray(T, jnp.int32), 4))
         np.testing.assert_allclose(G, H @ H.T, rtol=1e-12, atol=1e-12 * np.abs(H @ H.T).max())
-    assert _hankel.TRACE_COUNT == before
 
 
 def test_nan_under_jit_raises_runtime_error():

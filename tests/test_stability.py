@@ -11,6 +11,8 @@ import pytest
 import locojax
 from locojax._stability import _lstsq as _stability
 
+from helpers import simulate_np
+
 
 def _problem(rng, n, N, noise):
     """Short noisy least squares X A ~ Y around a lightly damped stable A_true."""
@@ -193,7 +195,9 @@ def test_not_reverse_differentiable_is_documented():
     # stable_lstsq is a projection step, not a differentiable layer (module docstring):
     # differentiating it must fail loudly rather than return a wrong derivative
     X, Y = _unstable_batch(9, 4, 1)
-    with pytest.raises(Exception):
+    # JAX refuses the derivative of the non-symmetric eigendecomposition (or of the
+    # solver's while_loop), whichever it meets first
+    with pytest.raises((NotImplementedError, ValueError), match="eigenvectors|while_loop"):
         jax.grad(lambda y: locojax.stable_lstsq(X[0], y, 1.0).residual)(jnp.asarray(Y[0]))
 
 
@@ -231,12 +235,7 @@ def test_bad_input():
 
 
 def _simulate(A, B, C, u):
-    x = np.zeros(A.shape[0])
-    ys = []
-    for t in range(u.shape[0]):
-        ys.append(C @ x)
-        x = A @ x + B @ u[t]
-    return np.array(ys)
+    return simulate_np(locojax.StateSpace(A, B, C, np.zeros((C.shape[0], B.shape[1]))), u)
 
 
 def _oscillators(rng, radii):

@@ -10,11 +10,11 @@ import scipy.signal
 import locojax
 from locojax import StateSpace, estimate_x0, markov_parameters, simulate
 
+from helpers import random_system
+
 
 def _system(rng, n=3, m=2, p=2, scale=0.5):
-    A = rng.standard_normal((n, n))
-    A *= scale / np.max(np.abs(np.linalg.eigvals(A)))
-    return StateSpace(A, rng.standard_normal((n, m)), rng.standard_normal((p, n)), rng.standard_normal((p, m)))
+    return random_system(rng, n, m, p, radius=(scale, scale))
 
 
 def test_sizes_and_shape_checks():

@@ -33,10 +33,6 @@ from jaxtyping import Array, Float, Int
 
 _HIGHEST = jax.lax.Precision.HIGHEST
 
-# Incremented at trace time only; tests use it to check that repeated calls with the
-# same shapes (or lengths in one bucket) do not retrace.
-TRACE_COUNT = {"gram": 0}
-
 # Padded lengths are multiples of max(_BUCKET_MIN, 2^(floor(log2 T) - 4)): 16 buckets per
 # octave above 4096 samples, so padding costs at most 1/16 (~6%) of the O(T) work.
 _BUCKET_MIN = 256
@@ -151,7 +147,6 @@ def hankel_gram_padded(
     Rows ordered (block, channel): row ``i * q + c`` of H is channel c at time j + i.
     Needs 2s <= length <= padded. Traceable; one trace serves every length.
     """
-    TRACE_COUNT["gram"] += 1
     Tp, q = w.shape
     lags = 2 * s
     w = jnp.where((jnp.arange(Tp, dtype=length.dtype) < length)[:, None], w, 0.0)  # zero padding: adds nothing to R
@@ -166,26 +161,6 @@ def hankel_gram_padded(
     X = _skew_right(upper).transpose(0, 2, 1, 3).reshape(lags * q, lags * q)  # G's upper blocks
     blk = np.arange(lags * q) // q
     return jnp.where(blk[None, :] >= blk[:, None], X, X.T)
-
-
-def _pad_to_bucket(w):
-    T = w.shape[0]
-    return pad_rows(w, bucket_length(T)), jnp.asarray(T, dtype=jnp.int32)
-
-
-@eqx.filter_jit
-def _gram_kernel(w, length, s: int):
-    return hankel_gram_padded(w, length, s)
-
-
-def hankel_gram(w: Float[Array, "time q"], s: int) -> Float[Array, "rows rows"]:
-    r"""G = H H^T of the 2s-block-row Hankel matrix of ``w``, rows ordered (block, channel).
-
-    Row ``i * q + c`` of H is channel c of w at time j + i (column j). Needs T >= 2s.
-    Compiled once per length bucket (:func:`bucket_length`).
-    """
-    wp, T = _pad_to_bucket(w)
-    return _gram_kernel(jnp.asarray(wp, jnp.float64), T, s)
 
 
 # --------------------------------------------------------------------------- host (numpy)

@@ -32,7 +32,6 @@ length cost far more than running them. Under ``jax.jit`` (traced data) the same
 are JAX kernels that trace into the caller's program.
 """
 
-from collections.abc import Sequence
 
 import equinox as eqx
 import jax
@@ -43,7 +42,6 @@ from jaxtyping import Array, Float
 from .. import _checks
 from .._checks import warn_constant_outputs
 from ._hankel import (
-    TRACE_COUNT,
     bucket_length,
     hankel_gram_host,
     hankel_gram_padded,
@@ -165,7 +163,6 @@ def _semidefinite_cholesky_traced(G, rtol: float):
 def _factor_svd(G, s: int, m: int, p: int):
     # Steps 2-3: L L^T = G (rows in the order of eq. 7) by Cholesky, by the semi-definite
     # Cholesky where G is numerically singular; the SVD of [L42 L43].
-    TRACE_COUNT["factor"] = TRACE_COUNT.get("factor", 0) + 1
     idx = np.asarray(_row_perm(s, m, p))
     Gp = G[idx][:, idx]
     L = jnp.linalg.cholesky(Gp)
@@ -179,7 +176,6 @@ def _factor_svd(G, s: int, m: int, p: int):
 
 @eqx.filter_jit
 def _x0_kernel(model, u, y, length):
-    TRACE_COUNT["x0"] = TRACE_COUNT.get("x0", 0) + 1
     # eq. 16 on the first ``length`` samples of bucket-padded u, y (one compile per bucket)
     return x0_masked(model, u, y, length)
 
@@ -191,7 +187,6 @@ def _x0_all(model, x0_data, traced: bool):
 
 @eqx.filter_jit
 def _finish(Uo, S, n: int, p: int):
-    TRACE_COUNT["finish"] = TRACE_COUNT.get("finish", 0) + 1
     gamma, A, C = _shift_a(Uo, S, n, p)
     return (gamma[:-p], gamma[p:]), A, C  # the shift-equation pair (eq. 10)
 
@@ -200,7 +195,6 @@ def _finish(Uo, S, n: int, p: int):
 def _model(L, Uo, A, C, su, sy, s: int, m: int, p: int, feedthrough: bool):
     # B, D for a given A, C (eq. 11) and the caller's units; one compile serves both the
     # shift-equation A and the stable one (same shapes).
-    TRACE_COUNT["model"] = TRACE_COUNT.get("model", 0) + 1
     B, D = _bd(L, Uo, A, C, s, m, p, feedthrough)
     return _unscale(A, B, C, D, su, sy)
 

@@ -80,7 +80,7 @@ class OutputErrorProblem(eqx.Module):
 
     def data_residual(self, mats: dict) -> Float[Array, "experiments time outputs"]:
         """(simulated - measured) outputs, masked and divided by sqrt(valid samples)."""
-        sim = lambda u, x: simulate_blocked(mats["A"], mats["B"], mats["C"], mats["D"], x, u)  # noqa: E731
+        sim = lambda u, x: simulate_blocked(mats["A"], mats["B"], mats["C"], mats["D"], x, u)
         Yhat = jax.vmap(sim)(self.Us, mats["x0"])
         return (Yhat - self.Ys) * self.weight / jnp.sqrt(self.nvalid)
 
@@ -117,7 +117,7 @@ class OutputErrorProblem(eqx.Module):
             "x0": ns + np.arange(K * n),
         }
         perm = np.concatenate([where[k] for k in self.keys])
-        sens = lambda x, u, y, length: residual_gram(mats["A"], mats["B"], mats["C"], mats["D"], x, u, y, length)  # noqa: E731
+        sens = lambda x, u, y, length: residual_gram(mats["A"], mats["B"], mats["C"], mats["D"], x, u, y, length)
         Gk, rd = jax.vmap(sens)(mats["x0"], self.Us, self.Ys, self.lengths)  # Z^T Z per experiment, Z = [J r]
         Gk = Gk / self.nvalid
         rd = rd / jnp.sqrt(self.nvalid)

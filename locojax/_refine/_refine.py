@@ -68,7 +68,7 @@ from .._lyapunov import stein
 from .._sequential import lapack_map
 from .._statespace import StateSpace
 from ._lm import levenberg_marquardt
-from ._problem import OutputErrorProblem, contraction, contraction_inverse
+from ._problem import OutputErrorProblem, contraction_inverse
 
 _HIGHEST = jax.lax.Precision.HIGHEST
 _FITTABLE = ("A", "B", "C", "D", "x0")
@@ -211,7 +211,7 @@ def _refine_jit(model, U, Y, mask, x0, *, max_radius, regularisation, fit, const
         gn = optx.GaussNewton(rtol, atol, linear_solver=lx.SVD())
         sol = optx.least_squares(lambda theta, _: problem.residual(theta), gn, theta0, max_steps=max_steps, throw=False)
     else:
-        objective = lambda theta, _: jnp.sum(problem.residual(theta) ** 2)  # noqa: E731
+        objective = lambda theta, _: jnp.sum(problem.residual(theta) ** 2)
         sol = optx.minimise(objective, optx.BFGS(rtol, atol), theta0, max_steps=max_steps, throw=False)
 
     # Back to the start's basis and units: x = L x', B = L B'/su, C = sy C' L^{-1}, D = sy D' / su.

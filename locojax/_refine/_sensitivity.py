@@ -178,7 +178,7 @@ def residual_gram(
 
     # The block cut by length (none when length is a multiple of b), formed directly.
     jc = jnp.minimum(length // b, nb - 1)
-    cut = lambda x: jax.lax.dynamic_index_in_dim(x, jc, keepdims=False)  # noqa: E731
+    cut = lambda x: jax.lax.dynamic_index_in_dim(x, jc, keepdims=False)
     wc = cut(valid) * (1 - cut(whole[:, 0, 0]))
     Vc, rc = cut(V), cut(r) * wc[:, None]
     Jc = _einsum("iqa,ak->iqk", H, cut(Zs)) + jnp.pad(_einsum("ilqa,lc->iqac", Tp, Vc).reshape(b, p, nv), ((0, 0), (0, 0), (0, n)))

@@ -97,7 +97,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, Bool, Float
 
 from .._lyapunov import stein
 from .._sequential import lapack_map
@@ -230,8 +230,8 @@ def _fista(G, H, c, x0, radius, maxiter=1000, tol=1e-7, run=True):
     Returns the last accepted point (the best seen: accepted steps never raise f).
     """
 
-    value = lambda S, B: _soc_value(G, H, c, S, B)  # noqa: E731
-    value_and_grad = lambda S, B: _soc_value_and_grad(G, H, c, S, B)  # noqa: E731
+    value = lambda S, B: _soc_value(G, H, c, S, B)
+    value_and_grad = lambda S, B: _soc_value_and_grad(G, H, c, S, B)
 
     def cond(carry):
         k, *_, done = carry
@@ -263,7 +263,7 @@ def _fista(G, H, c, x0, radius, maxiter=1000, tol=1e-7, run=True):
         t_next = 0.5 * (1.0 + jnp.sqrt(1.0 + 4.0 * t * t))
         momentum = (t - 1.0) / t_next
         y_next = tuple(b + momentum * (b - a) for a, b in zip(x, z))
-        pick = lambda a, b: jax.tree.map(lambda u, v: jnp.where(restart, u, v), a, b)  # noqa: E731
+        pick = lambda a, b: jax.tree.map(lambda u, v: jnp.where(restart, u, v), a, b)
         done = ~restart & (fx - fz < tol * fx)
         return (
             k + 1,
@@ -363,7 +363,7 @@ def _stable_lstsq_jit(X, Y, max_radius, solver="sqp"):
                 A = jnp.linalg.solve(x[0], _mm(x[1], x[0]))
                 return jnp.sum(A * _mm(G, A)) - 2.0 * jnp.sum(H * A) + c
 
-            project = lambda x, radius: (x[0], _clip_singular_values(x[1], radius))  # noqa: E731
+            project = lambda x, radius: (x[0], _clip_singular_values(x[1], radius))
             (S, B), it = projected_gradient(loss, project, x_start, r_in, maxiter=1000, tol=1e-8)
         A_opt = jnp.linalg.solve(S, _mm(B, S))
         Sinv = jnp.linalg.inv(S)

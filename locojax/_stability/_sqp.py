@@ -85,7 +85,7 @@ def sqp(G, Ginv, H, c, A_ls, A0, r_t, r_ok, maxiter=MAXITER, tol=1e-10, near=0.9
     predicts a decrease below ``tol`` (converged: a first-order KKT point), when no
     step length is accepted, or after ``maxiter`` steps. Returns (A, steps, converged).
     """
-    value = lambda A: jnp.sum(A * jnp.matmul(G, A, precision=_HIGHEST)) - 2.0 * jnp.sum(H * A) + c  # noqa: E731
+    value = lambda A: jnp.sum(A * jnp.matmul(G, A, precision=_HIGHEST)) - 2.0 * jnp.sum(H * A) + c
 
     def qp_step(A):
         mod, C, one = modulus_gradients(A)

@@ -19,6 +19,7 @@ from ._metrics import path_error as path_error
 from ._limits import MAX_SYNTHESIS_FRAMES as MAX_SYNTHESIS_FRAMES
 from ._limits import check_synthesis_size as check_synthesis_size
 from ._paths import DEFAULT_CUTOFF_HZ as DEFAULT_CUTOFF_HZ
+from ._paths import STRIDE_BAND_HZ as STRIDE_BAND_HZ
 from ._paths import Arc as Arc
 from ._paths import Bezier as Bezier
 from ._paths import Line as Line
@@ -37,6 +38,8 @@ from ._paths import polyline_path as polyline_path
 from ._paths import real_path_from_motion as real_path_from_motion
 from ._paths import split_path as split_path
 
+from ._evaluate import EvaluationResult as EvaluationResult
+from ._evaluate import TrialEvaluation as TrialEvaluation
 from ._evaluate import chain_vaf as chain_vaf
 from ._evaluate import evaluate as evaluate
 from ._identify import identify_locomotion as identify_locomotion

@@ -1,5 +1,6 @@
 """Evaluation of a locomotion model on recorded trials."""
 
+import dataclasses
 import math
 from collections.abc import Sequence
 
@@ -55,14 +56,51 @@ def _mean_gait(rows: list[dict]) -> dict:
     return out
 
 
-def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: float = 0.5) -> dict:
+@dataclasses.dataclass(frozen=True)
+class TrialEvaluation:
+    """`evaluate`'s figures for one trial (see `evaluate` for each field)."""
+
+    vaf: dict[str, float]  # per chain S1..S5, %
+    mean_vaf: float
+    foot_skate: float
+    foot_skate_recorded: float
+    path_error: float  # m
+    synthesis: dict  # `SYNTHESIS_GAIT_KEYS`, each beside its ``*_recorded`` value
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluationResult:
+    """What `evaluate` returns: means over the trials, and each trial's figures."""
+
+    mean_vaf: float
+    chains: dict[str, float]
+    stable: bool
+    spectral_radius: dict[str, float]
+    foot_skate: float
+    foot_skate_recorded: float
+    path_error: float
+    synthesis: dict
+    trials: tuple[TrialEvaluation, ...]
+    preset: str
+
+    def to_dict(self) -> dict:
+        """Plain dicts, lists and floats, ready for ``json.dumps``."""
+        out = dataclasses.asdict(self)
+        out["trials"] = [trial.to_dict() for trial in self.trials]
+        return out
+
+
+def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: float = 0.5) -> EvaluationResult:
     """Drive the model with each trial's real pelvis path and compare with the recording.
 
     Protocol: the trial's pelvis path goes through PS exactly as in synthesis; the
     initial states of PS and of the chains are fitted (eq. 16) to the first
     ``fit_seconds`` of the trial, and errors are counted on the rest.
 
-    Returns a dict with ``mean_vaf`` (mean over chains and trials), ``chains`` (VAF of
+    Returns an `EvaluationResult` (``to_dict()`` for JSON) with ``mean_vaf`` (mean over chains and trials), ``chains`` (VAF of
     S1..S5, mean over trials), ``trials`` (per-trial details), ``stable`` (PS and all
     chain models have spectral radius < 1), ``foot_skate`` (synthesised, see
     ``foot_skate``) beside ``foot_skate_recorded`` (the recordings measured the same
@@ -121,24 +159,24 @@ def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: 
         synth = _chains.chains_to_motion(data, model.spec, motion.skeleton)
         art = walk(model, t.main)  # at the trial's own speeds, stops included
         rows.append(
-            {
-                "vaf": dict(zip(CHAIN_NAMES, vafs)),
-                "mean_vaf": float(np.mean(vafs)),
-                "foot_skate": float(foot_skate(synth.select_frames(slice(n_fit, None)))),
-                "foot_skate_recorded": float(foot_skate(motion.select_frames(slice(n_fit, None)))),
-                "path_error": float(path_error(art.root_positions * art.skeleton.metres_per_unit, t.main)),
-                "synthesis": synthesis_gait(art, motion),
-            }
+            TrialEvaluation(
+                vaf=dict(zip(CHAIN_NAMES, vafs)),
+                mean_vaf=float(np.mean(vafs)),
+                foot_skate=float(foot_skate(synth.select_frames(slice(n_fit, None)))),
+                foot_skate_recorded=float(foot_skate(motion.select_frames(slice(n_fit, None)))),
+                path_error=float(path_error(art.root_positions * art.skeleton.metres_per_unit, t.main)),
+                synthesis=synthesis_gait(art, motion),
+            )
         )
-    return {
-        "mean_vaf": float(np.mean([r["mean_vaf"] for r in rows])),
-        "chains": {c: float(np.mean([r["vaf"][c] for r in rows])) for c in CHAIN_NAMES},
-        "stable": model.is_stable(),
-        "spectral_radius": model.spectral_radii(),
-        "foot_skate": float(np.mean([r["foot_skate"] for r in rows])),
-        "foot_skate_recorded": float(np.mean([r["foot_skate_recorded"] for r in rows])),
-        "path_error": float(np.mean([r["path_error"] for r in rows])),
-        "synthesis": _mean_gait([r["synthesis"] for r in rows]),
-        "trials": rows,
-        "preset": model.preset.name,
-    }
+    return EvaluationResult(
+        mean_vaf=float(np.mean([r.mean_vaf for r in rows])),
+        chains={c: float(np.mean([r.vaf[c] for r in rows])) for c in CHAIN_NAMES},
+        stable=model.is_stable(),
+        spectral_radius=model.spectral_radii(),
+        foot_skate=float(np.mean([r.foot_skate for r in rows])),
+        foot_skate_recorded=float(np.mean([r.foot_skate_recorded for r in rows])),
+        path_error=float(np.mean([r.path_error for r in rows])),
+        synthesis=_mean_gait([r.synthesis for r in rows]),
+        trials=tuple(rows),
+        preset=model.preset.name,
+    )
