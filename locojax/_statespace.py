@@ -8,7 +8,7 @@ inputs (an autonomous oscillator) takes ``u`` of shape ``(time, 0)``.
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from . import _checks
 
@@ -80,8 +80,8 @@ def _check_signal(model: StateSpace, u, x0):
 @eqx.filter_jit
 def simulate(
     model: StateSpace,
-    u: Float[Array, "time inputs"],
-    x0: Float[Array, " states"] | None = None,
+    u: Float[ArrayLike, "time inputs"],
+    x0: Float[ArrayLike, " states"] | None = None,
 ) -> Float[Array, "time outputs"]:
     """Output of ``model`` driven by ``u`` from initial state ``x0`` (zero by default).
 

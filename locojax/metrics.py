@@ -21,7 +21,7 @@ and ``aggregate``:
 """
 
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 _AGGREGATES = ("mean", "none", "pooled")
 
@@ -61,7 +61,7 @@ def _finish(values, aggregate, squeeze):
 
 
 def vaf(
-    y: Float[Array, "time *channels"], yhat: Float[Array, "time *channels"], aggregate: str = "mean"
+    y: Float[ArrayLike, "time *channels"], yhat: Float[ArrayLike, "time *channels"], aggregate: str = "mean"
 ) -> Float[Array, "..."]:
     """Variance accounted for, in %: 100 * (1 - var(y - yhat) / var(y)) (module docstring)."""
     squeeze = jnp.ndim(y) == 1
@@ -73,7 +73,7 @@ def vaf(
 
 
 def nrmse(
-    y: Float[Array, "time *channels"], yhat: Float[Array, "time *channels"], aggregate: str = "mean"
+    y: Float[ArrayLike, "time *channels"], yhat: Float[ArrayLike, "time *channels"], aggregate: str = "mean"
 ) -> Float[Array, "..."]:
     """Normalised RMS error, a fraction: ||y - yhat|| / ||y - mean(y)|| (module docstring)."""
     squeeze = jnp.ndim(y) == 1
@@ -84,7 +84,7 @@ def nrmse(
 
 
 def fit(
-    y: Float[Array, "time *channels"], yhat: Float[Array, "time *channels"], aggregate: str = "mean"
+    y: Float[ArrayLike, "time *channels"], yhat: Float[ArrayLike, "time *channels"], aggregate: str = "mean"
 ) -> Float[Array, "..."]:
     """Fit in %: 100 * (1 - NRMSE), the MATLAB ``compare`` figure (module docstring).
 

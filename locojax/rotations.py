@@ -34,11 +34,24 @@ exact branch is fed a harmless dummy input in the small-angle region (the
 
 import math
 
+from collections.abc import Sequence
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import Array, ArrayLike, Float, Real
+
+
+class _InputType:
+    """``_Input["*batch 3"]``: what the conversions accept, arrays (numpy or JAX) of real
+    numbers, integers included, or nested lists of them, with that shape."""
+
+    def __getitem__(self, shape: str):
+        return Real[ArrayLike, shape] | Sequence
+
+
+_Input = _InputType()
 
 __all__ = [
     "euler_to_matrix",
@@ -274,7 +287,7 @@ def _m2e(R: Array, axes: tuple[int, int, int]) -> Array:
 
 @eqx.filter_jit
 def euler_to_matrix(
-    angles: Float[ArrayLike, "*batch 3"], order: str, *, degrees: bool
+    angles: _Input["*batch 3"], order: str, *, degrees: bool
 ) -> Float[Array, "*batch 3 3"]:
     r"""Intrinsic Tait-Bryan Euler angles to a rotation matrix.
 
@@ -282,8 +295,10 @@ def euler_to_matrix(
     convention for channels listed ``Zrotation Yrotation Xrotation``. ``R`` maps child-frame
     vectors to the parent frame, ``v_parent = R v_child``.
 
-    **Arguments:** ``angles`` (..., 3) in degrees if ``degrees`` else radians; ``order`` one
-    of ``TAIT_BRYAN_ORDERS`` (case-insensitive); ``degrees`` (required keyword).
+    Arguments:
+        angles: (..., 3) in degrees if ``degrees`` else radians.
+        order: one of ``TAIT_BRYAN_ORDERS`` (case-insensitive).
+        degrees: required keyword.
     """
     axes = _parse_order(order, "euler_to_matrix")
     degrees = _check_degrees(degrees, "euler_to_matrix")
@@ -293,7 +308,7 @@ def euler_to_matrix(
 
 
 @eqx.filter_jit
-def matrix_to_euler(R: Float[ArrayLike, "*batch 3 3"], order: str, *, degrees: bool) -> Float[Array, "*batch 3"]:
+def matrix_to_euler(R: _Input["*batch 3 3"], order: str, *, degrees: bool) -> Float[Array, "*batch 3"]:
     r"""Rotation matrix to intrinsic Tait-Bryan Euler angles (inverse of `euler_to_matrix`).
 
     Returns ``(a, b, c)`` with the middle angle ``b`` in [-90, 90] deg and ``a``, ``c`` in
@@ -312,7 +327,7 @@ def matrix_to_euler(R: Float[ArrayLike, "*batch 3 3"], order: str, *, degrees: b
 
 @eqx.filter_jit
 def euler_to_quat_wxyz(
-    angles: Float[ArrayLike, "*batch 3"], order: str, *, degrees: bool
+    angles: _Input["*batch 3"], order: str, *, degrees: bool
 ) -> Float[Array, "*batch 4"]:
     """Intrinsic Euler angles (see `euler_to_matrix`) to a unit quaternion ``[w, x, y, z]``.
 
@@ -327,7 +342,7 @@ def euler_to_quat_wxyz(
 
 
 @eqx.filter_jit
-def quat_wxyz_to_euler(q: Float[ArrayLike, "*batch 4"], order: str, *, degrees: bool) -> Float[Array, "*batch 3"]:
+def quat_wxyz_to_euler(q: _Input["*batch 4"], order: str, *, degrees: bool) -> Float[Array, "*batch 3"]:
     """Quaternion ``[w, x, y, z]`` (normalised here) to intrinsic Euler angles (see `matrix_to_euler`)."""
     axes = _parse_order(order, "quat_wxyz_to_euler")
     degrees = _check_degrees(degrees, "quat_wxyz_to_euler")
@@ -336,7 +351,7 @@ def quat_wxyz_to_euler(q: Float[ArrayLike, "*batch 4"], order: str, *, degrees: 
 
 
 @eqx.filter_jit
-def matrix_to_quat_wxyz(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 4"]:
+def matrix_to_quat_wxyz(R: _Input["*batch 3 3"]) -> Float[Array, "*batch 4"]:
     """Rotation matrix to unit quaternion ``[w, x, y, z]`` with ``w >= 0``.
 
     Shepperd's method: the branch is chosen per matrix from the largest of
@@ -347,20 +362,20 @@ def matrix_to_quat_wxyz(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*bat
 
 
 @eqx.filter_jit
-def quat_wxyz_to_matrix(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3 3"]:
+def quat_wxyz_to_matrix(q: _Input["*batch 4"]) -> Float[Array, "*batch 3 3"]:
     """Quaternion ``[w, x, y, z]`` to rotation matrix; ``q`` is normalised first (any non-zero scale)."""
     return _q2m(_as_float(q, "q", (4,), "quat_wxyz_to_matrix"))
 
 
 @eqx.filter_jit
-def quat_wxyz_normalize(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_wxyz_normalize(q: _Input["*batch 4"]) -> Float[Array, "*batch 4"]:
     """``q / |q|``."""
     q = _as_float(q, "q", (4,), "quat_wxyz_normalize")
     return q / jnp.sqrt(jnp.sum(q * q, axis=-1, keepdims=True))
 
 
 @eqx.filter_jit
-def quat_wxyz_multiply(q1: Float[ArrayLike, "*batch 4"], q2: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_wxyz_multiply(q1: _Input["*batch 4"], q2: _Input["*batch 4"]) -> Float[Array, "*batch 4"]:
     """Hamilton product ``q1 q2`` (wxyz): the rotation ``q2`` followed by ``q1``,
     ``matrix(q1 q2) = matrix(q1) @ matrix(q2)``. Batch dims must be equal (no implicit
     rank promotion)."""
@@ -375,14 +390,14 @@ def quat_wxyz_multiply(q1: Float[ArrayLike, "*batch 4"], q2: Float[ArrayLike, "*
 
 
 @eqx.filter_jit
-def quat_wxyz_conjugate(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 4"]:
+def quat_wxyz_conjugate(q: _Input["*batch 4"]) -> Float[Array, "*batch 4"]:
     """``[w, -x, -y, -z]``: the inverse rotation for a unit quaternion."""
     q = _as_float(q, "q", (4,), "quat_wxyz_conjugate")
     return jnp.concatenate([q[..., :1], -q[..., 1:]], axis=-1)
 
 
 @eqx.filter_jit
-def expmap_to_quat_wxyz(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 4"]:
+def expmap_to_quat_wxyz(v: _Input["*batch 3"]) -> Float[Array, "*batch 4"]:
     r"""Exponential map (Grassia 1998): ``v = theta u`` (rad) to ``[cos(theta/2), sin(theta/2) u]``.
 
     Taylor series for ``theta^2 < 1e-4``, so the value and every derivative are finite
@@ -392,7 +407,7 @@ def expmap_to_quat_wxyz(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch
 
 
 @eqx.filter_jit
-def quat_wxyz_to_expmap(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch 3"]:
+def quat_wxyz_to_expmap(q: _Input["*batch 4"]) -> Float[Array, "*batch 3"]:
     r"""Log map: quaternion ``[w, x, y, z]`` (any non-zero scale) to ``v = theta u``, ``theta in [0, pi]``.
 
     ``log(q) = 2 atan2(|q_v|, q_w) q_v / |q_v|`` with the sign of ``q`` chosen so that
@@ -404,19 +419,19 @@ def quat_wxyz_to_expmap(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch
 
 
 @eqx.filter_jit
-def expmap_to_matrix(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
+def expmap_to_matrix(v: _Input["*batch 3"]) -> Float[Array, "*batch 3 3"]:
     """Exponential map ``v`` (rad) to rotation matrix (Rodrigues), via the quaternion."""
     return _q2m(_exp(_as_float(v, "v", (3,), "expmap_to_matrix")))
 
 
 @eqx.filter_jit
-def matrix_to_expmap(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 3"]:
+def matrix_to_expmap(R: _Input["*batch 3 3"]) -> Float[Array, "*batch 3"]:
     """Rotation matrix to exponential map ``v`` with ``|v| in [0, pi]``, via Shepperd's quaternion."""
     return _log(_m2q(_as_float(R, "R", (3, 3), "matrix_to_expmap")))
 
 
 @eqx.filter_jit
-def euler_to_expmap(angles: Float[ArrayLike, "*batch 3"], order: str, *, degrees: bool) -> Float[Array, "*batch 3"]:
+def euler_to_expmap(angles: _Input["*batch 3"], order: str, *, degrees: bool) -> Float[Array, "*batch 3"]:
     """Intrinsic Euler angles (see `euler_to_matrix`) to exponential map (rad, ``|v| <= pi``)."""
     axes = _parse_order(order, "euler_to_expmap")
     degrees = _check_degrees(degrees, "euler_to_expmap")
@@ -426,7 +441,7 @@ def euler_to_expmap(angles: Float[ArrayLike, "*batch 3"], order: str, *, degrees
 
 
 @eqx.filter_jit
-def expmap_to_euler(v: Float[ArrayLike, "*batch 3"], order: str, *, degrees: bool) -> Float[Array, "*batch 3"]:
+def expmap_to_euler(v: _Input["*batch 3"], order: str, *, degrees: bool) -> Float[Array, "*batch 3"]:
     """Exponential map (rad) to intrinsic Euler angles (see `matrix_to_euler`)."""
     axes = _parse_order(order, "expmap_to_euler")
     degrees = _check_degrees(degrees, "expmap_to_euler")
@@ -435,7 +450,7 @@ def expmap_to_euler(v: Float[ArrayLike, "*batch 3"], order: str, *, degrees: boo
 
 
 @eqx.filter_jit
-def make_expmap_continuous(v: Float[ArrayLike, "time *batch 3"]) -> Float[Array, "time *batch 3"]:
+def make_expmap_continuous(v: _Input["time *batch 3"]) -> Float[Array, "time *batch 3"]:
     r"""Remove ``2 pi`` jumps from an exp-map sequence (time on axis 0).
 
     ``v`` and ``v + 2 pi k u`` (``u = v/|v|``, integer ``k``) are the same rotation; this
@@ -469,7 +484,7 @@ def make_expmap_continuous(v: Float[ArrayLike, "time *batch 3"]) -> Float[Array,
 
 
 @eqx.filter_jit
-def make_quat_continuous(q: Float[ArrayLike, "time *batch 4"]) -> Float[Array, "time *batch 4"]:
+def make_quat_continuous(q: _Input["time *batch 4"]) -> Float[Array, "time *batch 4"]:
     """Flip quaternion signs along time (axis 0) so consecutive frames have ``q_t . q_{t-1} >= 0``.
 
     Frame 0 is kept. ``q`` and ``-q`` are the same rotation, so the rotations are unchanged.

@@ -16,6 +16,7 @@ if "xla_cpu_multi_thread_eigen" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
 import jax
+import jaxtyping
 import pytest
 
 jax.config.update("jax_enable_x64", True)
@@ -23,6 +24,30 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers",
+        "user_input: a bad-input test; it runs without the jaxtyping/beartype hook, so it sees "
+        "locojax's own errors, the ones a user (who runs without the hook) gets",
+    )
+
+
+@pytest.fixture(autouse=True)
+def _user_input_unchecked(request):
+    """The suite runs with jaxtyping's import hook (pyproject's addopts): annotations are
+    checked on every call. Tests marked ``user_input`` switch the checks off for their
+    duration, to test locojax's own validation of bad input."""
+    if request.node.get_closest_marker("user_input") is None:
+        yield
+        return
+    before = jaxtyping.config.jaxtyping_disable
+    jaxtyping.config.update("jaxtyping_disable", True)
+    try:
+        yield
+    finally:
+        jaxtyping.config.update("jaxtyping_disable", before)
 
 
 def cmu_data_dir() -> pathlib.Path | None:

@@ -47,6 +47,7 @@ def test_detect_shipped_specs(cmu_dir, bvh07, amc07):
     assert lc.detect_chain_spec(lio.read_asf(cmu_dir / "16" / "16.asf")[0]).name == "cmu_asf"
 
 
+@pytest.mark.user_input
 def test_unknown_skeleton_says_how_to_write_a_spec(cmu_dir):
     sk = lio.read_bvh(cmu_dir / "bvh" / "16_15_daz.bvh").skeleton
     with pytest.raises(ValueError) as e:
@@ -57,6 +58,7 @@ def test_unknown_skeleton_says_how_to_write_a_spec(cmu_dir):
     assert "load_chain_spec" in msg and "lacks" in msg
 
 
+@pytest.mark.user_input
 def test_spec_json_round_trip_and_custom_file(tmp_path):
     spec = lc.load_chain_spec("cmu_bvh")
     again = lc.ChainSpec.from_json(spec.to_json())
@@ -123,6 +125,7 @@ def test_round_trip_and_other_persons_skeleton(cmu_dir, amc07):
     np.testing.assert_allclose(lc.motion_to_chains(other, spec).chains[0], data.chains[0], atol=1e-10)
 
 
+@pytest.mark.user_input
 def test_chains_to_motion_checks_widths(amc07):
     spec = lc.load_chain_spec("cmu_asf")
     data = lc.motion_to_chains(amc07, spec)

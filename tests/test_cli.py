@@ -107,6 +107,7 @@ def test_debug_keeps_the_traceback(tmp_path, fake_model, monkeypatch):
     assert isinstance(result.exception, ZeroDivisionError)
 
 
+@pytest.mark.user_input
 def test_main_exits_with_the_code(tmp_path, capsys):
     with pytest.raises(SystemExit) as info:
         main(["synthesize", "--path", "line 0", "--out", str(tmp_path / "w.bvh")])
@@ -114,6 +115,7 @@ def test_main_exits_with_the_code(tmp_path, capsys):
     assert capsys.readouterr().err.count("\n") == 1
 
 
+@pytest.mark.user_input
 def test_atomic_helpers(tmp_path):
     target = tmp_path / "a.txt"
     with atomic_write(target) as f:

@@ -305,6 +305,7 @@ def test_two_bone_ik_unreachable_and_degenerate():
 # --------------------------------------------------------------------------- bad input
 
 
+@pytest.mark.user_input
 def test_bad_options_and_skeletons(walk):
     with pytest.raises(ValueError, match="height_off >= height_on"):
         clean_footplants(walk, height_on=0.05, height_off=0.02)

@@ -94,6 +94,7 @@ def test_speed_profile_of_path_specs():
     np.testing.assert_allclose(np.linalg.norm(np.diff(q[:, [0, 2]], axis=0), axis=1) * FPS, 1.3, rtol=1e-3)
 
 
+@pytest.mark.user_input
 @pytest.mark.parametrize("spec, words", [("line 3 @0", "must be positive"), ("line 3 @-1", "must be positive"),
                                          ("line 3 @abc", "not a number"), ("line 3 @1 @2", "one speed")])
 def test_bad_segment_speeds(spec, words):
@@ -101,6 +102,7 @@ def test_bad_segment_speeds(spec, words):
         loco.parse_path_spec(spec)
 
 
+@pytest.mark.user_input
 def test_speeds_outside_the_model_are_refused():
     model = loco.load_pretrained()
     lo, hi = model.gait.allowed_speeds()

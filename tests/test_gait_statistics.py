@@ -202,6 +202,7 @@ def test_to_dict_is_json_ready():
     assert set(back) >= {"speed", "cadence", "stride_length", "bob", "sway", "foot_skate", "skate_gmd"}
 
 
+@pytest.mark.user_input
 def test_bad_input():
     pos, line = _straight_walk(seconds=5.0)
     m = _stick(pos)

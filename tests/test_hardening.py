@@ -58,6 +58,7 @@ def fake_model(monkeypatch):
 # --------------------------------------------------------------------------- 1. sizes
 
 
+@pytest.mark.user_input
 def test_size_check_names_the_numbers():
     with pytest.raises(ValueError) as info:
         _limits().check_synthesis_size(1e5, 1.25, 120.0)
@@ -69,6 +70,7 @@ def test_size_check_names_the_numbers():
         _limits().check_synthesis_size(1e9, 1e9, 1.0)  # few frames, but a trace of 2e11 points
 
 
+@pytest.mark.user_input
 @pytest.mark.parametrize("spec", ["line 1e9", "arc 1.5 100000", "polyline 0 1e6", "bezier 0 1e6 0 2e6 0 3e6"])
 def test_huge_paths_are_refused_before_tracing(spec):
     start = time.perf_counter()
@@ -77,6 +79,7 @@ def test_huge_paths_are_refused_before_tracing(spec):
     assert time.perf_counter() - start < 5.0  # refused up front, not after a trace of 1e11 points
 
 
+@pytest.mark.user_input
 def test_polyline_and_bezier_api_are_bounded():
     with pytest.raises(ValueError, match="frames"):
         loco.polyline_path(np.array([[0.0, 0.0], [0.0, 1e4]]), speed=1.3, fps=120.0)
@@ -101,6 +104,7 @@ def test_cli_refuses_unbounded_work(tmp_path, fake_model, args, words):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.user_input
 def test_library_synthesize_refuses_huge_output_rate():
     model = loco.load_pretrained()
     path = path_from_spec("line 2", speed=1.3, fps=model.fps)
@@ -155,6 +159,7 @@ def test_read_only_directory_fails_first(tmp_path, fake_model):
     assert fake_model.calls == []
 
 
+@pytest.mark.user_input
 def test_atomic_errors_name_the_target(tmp_path, monkeypatch):
     from locojax import _atomic
 
@@ -208,6 +213,7 @@ def _cmu(cmu_dir, *names):
     return [read_amc(cmu_dir / "07" / f"07_{k}.amc", cmu_dir / "07" / "07.asf") for k in names]
 
 
+@pytest.mark.user_input
 def test_block_horizon_adapts_or_names_block_frames_and_option():
     from locojax.locomotion._block import block_horizon
 
@@ -263,12 +269,14 @@ def test_one_trial_error_names_model_frames_and_option(tmp_path, cmu_dir):
     assert loco.LocomotionModel.load(tmp_path / "m.model").is_stable()
 
 
+@pytest.mark.user_input
 def test_short_trial_is_refused_with_its_frames(cmu_dir):
     (m,) = _cmu(cmu_dir, "01")
     with pytest.raises(ValueError, match=r"trial 1 has 5 frames .* at least 120 frames"):
         loco.identify_locomotion([m, m.select_frames(slice(0, 5))])
 
 
+@pytest.mark.user_input
 def test_motionless_trials_are_refused(cmu_dir):
     (m,) = _cmu(cmu_dir, "01")
     frozen = m.select_frames(np.zeros(300, dtype=int))  # one frame repeated
@@ -285,6 +293,7 @@ def test_motionless_trials_are_refused(cmu_dir):
         loco.identify_locomotion([in_place])
 
 
+@pytest.mark.user_input
 def test_duplicate_trials_are_warned_about(cmu_dir, monkeypatch):
     from locojax.locomotion import _identify
 
@@ -330,6 +339,7 @@ def _data_offset(raw: bytes) -> int:
     return raw.index(b"\n", magic_end) + 1
 
 
+@pytest.mark.user_input
 def test_model_checksum_refuses_a_flipped_bit(tmp_path):
     model = loco.load_pretrained()
     path = tmp_path / "m.model"
@@ -410,6 +420,7 @@ def test_constant_output_channel_warns():
 # --------------------------------------------------------------------------- 8. small surprises
 
 
+@pytest.mark.user_input
 @pytest.mark.parametrize("token", ["３", "1_000", "١", "infinity", "0x10", "3²"])
 def test_numbers_are_ascii_decimals(token):
     with pytest.raises(PathSpecError, match="is not a number"):

@@ -227,6 +227,7 @@ def test_amc_to_bvh_round_trip(tmp_path, amc16):
     assert lio.read_bvh(tmp_path / "16_15.bvh").skeleton.metres_per_unit == pytest.approx(0.0254 / 0.45)
 
 
+@pytest.mark.user_input
 def test_crlf_amc_and_frame_rate(cmu_dir):
     raw = (cmu_dir / "07" / "07_02.amc").read_bytes()
     assert b"\r\n" in raw
@@ -259,7 +260,7 @@ def test_import_stays_light():
     import subprocess
     import sys
 
-    code = "import sys, locojax.io, locojax.chains; print('matplotlib' in sys.modules)"
+    code = "import sys, locojax.io, locojax.locomotion.chains; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 

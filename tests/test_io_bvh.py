@@ -57,6 +57,7 @@ def test_131_01_mixed_line_endings_and_3dsmax_names(cmu_dir, motions):
     assert checked == {"ZXY", "ZYX"}
 
 
+@pytest.mark.user_input
 def test_metres_per_unit_inferred_from_hip_height(motions, cmu_dir):
     cmu_unit = 0.0254 / 0.45
     assert motions["07_01.bvh"].skeleton.metres_per_unit == pytest.approx(cmu_unit)
@@ -85,6 +86,7 @@ def test_write_read_round_trip(tmp_path, motions, name):
     assert m2.frame_time == m.frame_time
 
 
+@pytest.mark.user_input
 def test_write_with_other_rotation_order(tmp_path, motions):
     m = motions["07_01.bvh"]
     lio.write_bvh(tmp_path / "zxy.bvh", m, rotation_order="ZXY", precision=8)
@@ -163,6 +165,7 @@ def test_synthetic_orders_position_channels_and_whitespace(tmp_path):
     np.testing.assert_allclose(m2.positions(), m.positions(), atol=1e-5)
 
 
+@pytest.mark.user_input
 def test_write_refuses_motion_the_channels_cannot_carry(tmp_path):
     path = tmp_path / "syn.bvh"
     path.write_bytes(SYNTHETIC.encode())
@@ -176,6 +179,7 @@ def test_write_refuses_motion_the_channels_cannot_carry(tmp_path):
     np.testing.assert_allclose(lio.read_bvh(tmp_path / "out.bvh").rotations[:, 3], rot[:, 3], atol=1e-7)
 
 
+@pytest.mark.user_input
 def test_motion_and_skeleton_checks(motions):
     m = motions["07_01.bvh"]
     sk = m.skeleton

@@ -89,6 +89,7 @@ def test_bvh_errors_name_file_line_and_problem(tmp_path, cmu_dir):
     _expect(p, "MOTION\nFrames: 1\n", "expected 'HIERARCHY'", line=1)
 
 
+@pytest.mark.user_input
 def test_amc_and_asf_errors(tmp_path, cmu_dir):
     asf = cmu_dir / "07" / "07.asf"
     text = (cmu_dir / "07" / "07_01.amc").read_text().split("\n")

@@ -182,6 +182,7 @@ def _bad_files(tmp_path, cmu_dir):
     return cases
 
 
+@pytest.mark.user_input
 @pytest.mark.parametrize("name", ["random", "bvh", "empty", "truncated", "header_only", "bad_header", "future"])
 def test_load_rejects_non_model_files(tmp_path, cmu_dir, name):
     data, words = _bad_files(tmp_path, cmu_dir)[name]
@@ -396,6 +397,7 @@ def test_paper_preset_identifies(amc07, cmu_dir):
 # ----------------------------------------------------------------------------- bad input
 
 
+@pytest.mark.user_input
 def test_bvh_trial_with_other_naming_is_a_layout_error(cmu_dir, pretrained):
     bvh = read_bvh(cmu_dir / "bvh" / "07_01.bvh")
     with pytest.raises(ValueError) as info:
@@ -403,12 +405,14 @@ def test_bvh_trial_with_other_naming_is_a_layout_error(cmu_dir, pretrained):
     assert "trial 0" in str(info.value)
 
 
+@pytest.mark.user_input
 def test_bvh_trial_with_other_naming_names_the_layout(cmu_dir, pretrained):
     bvh = read_bvh(cmu_dir / "bvh" / "07_01.bvh")
     with pytest.raises(ValueError, match="does not fit chain spec 'cmu_asf'"):
         loco.evaluate(pretrained, [bvh])
 
 
+@pytest.mark.user_input
 def test_bvh_frame_time_rounding_is_accepted(amc07):
     m = amc07[TRAIN[0]]
     rounded = Motion(m.skeleton, 0.0083333, m.rotations, m.translations)
@@ -417,6 +421,7 @@ def test_bvh_frame_time_rounding_is_accepted(amc07):
         loco.evaluate(loco.load_pretrained(), [rounded.select_frames(slice(0, 20))])
 
 
+@pytest.mark.user_input
 def test_synthesize_rejects_bad_paths(pretrained, walk_path):
     bad = walk_path.copy()
     bad[10, 0] = np.nan
@@ -432,6 +437,7 @@ def test_synthesize_rejects_bad_paths(pretrained, walk_path):
         loco.synthesize_batch(pretrained, walk_path)
 
 
+@pytest.mark.user_input
 def test_evaluate_rejects_short_and_empty(pretrained, amc07):
     with pytest.raises(ValueError, match="at least one trial"):
         loco.evaluate(pretrained, [])
@@ -440,6 +446,7 @@ def test_evaluate_rejects_short_and_empty(pretrained, amc07):
         loco.evaluate(pretrained, [short])
 
 
+@pytest.mark.user_input
 def test_evaluate_rejects_other_frame_time(pretrained, amc07):
     m = amc07[HELD_OUT]
     slow = Motion(m.skeleton, 1 / 60, m.rotations, m.translations)
@@ -447,6 +454,7 @@ def test_evaluate_rejects_other_frame_time(pretrained, amc07):
         loco.evaluate(pretrained, [slow])
 
 
+@pytest.mark.user_input
 def test_identify_rejects_mixed_frame_times_and_layouts(amc07, cmu_dir):
     a, b = amc07[TRAIN[0]], amc07[TRAIN[1]]
     slow = Motion(b.skeleton, 1 / 60, b.rotations, b.translations)
@@ -462,6 +470,7 @@ def test_identify_rejects_mixed_frame_times_and_layouts(amc07, cmu_dir):
         loco.identify_locomotion([a], preset="nonsense")
 
 
+@pytest.mark.user_input
 def test_identify_unknown_preset_is_value_error(amc07):
     with pytest.raises(ValueError, match="preset"):
         loco.identify_locomotion([amc07[TRAIN[0]]], preset="nonsense")

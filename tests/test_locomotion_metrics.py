@@ -57,6 +57,7 @@ def test_units_and_frame_rate_do_not_change_the_answer():
     assert cm == ref and slow == pytest.approx(ref, abs=2 / 120)
 
 
+@pytest.mark.user_input
 def test_explicit_feet_and_bad_names():
     m = _motion(_feet(240, slide_left=1.0))
     assert foot_skate(m, foot_joints=["RightToeBase"]) == 0.0
@@ -84,6 +85,7 @@ def test_path_error_offset_and_time_shift():
     assert path_error(late, path) == pytest.approx(0.0, abs=1e-12)
 
 
+@pytest.mark.user_input
 def test_path_error_nearest_point_inside_a_segment():
     path = np.array([[0.0, 0.9, 0.0], [0.0, 0.9, 10.0]])  # two samples: one segment
     pts = np.array([[3.0, 0.0, 5.0], [0.0, 0.0, 12.0], [-4.0, 2.0, -3.0]])

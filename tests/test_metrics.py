@@ -44,6 +44,7 @@ def test_perfect_and_one_dimensional(data):
     assert metrics.vaf(y[:, 0], y[:, 0] * 0.9, aggregate="none").shape == ()
 
 
+@pytest.mark.user_input
 def test_float32_inputs_and_errors(data):
     y, yhat = data
     v = metrics.vaf(jnp.asarray(y, jnp.float32), jnp.asarray(yhat, jnp.float32))

@@ -117,6 +117,7 @@ def test_polyline_sharp_corners_with_zero_radius():
     assert np.min(np.hypot(p[:, 0], p[:, 2] - 1.0)) < DS  # passes through the corner
 
 
+@pytest.mark.user_input
 @pytest.mark.parametrize(
     "spec, token",
     [
@@ -144,6 +145,7 @@ def test_spec_errors_name_the_problem(spec, token):
     assert token in str(info.value)
 
 
+@pytest.mark.user_input
 def test_sampling_errors():
     with pytest.raises(ValueError, match="speed"):
         line_path(3.0, speed=-1.0)
@@ -216,6 +218,7 @@ def test_split_path_recovers_line_and_sway():
     assert np.max(np.abs(main[:, 2] - line[:, 2])) < 0.01
 
 
+@pytest.mark.user_input
 def test_split_path_short_record_and_errors():
     t = np.arange(60) / FPS  # 0.5 s
     path = np.stack([0 * t, 0.9 + 0 * t, SPEED * t], axis=1)
@@ -232,6 +235,7 @@ def _fake_motion(root, metres_per_unit):
     return types.SimpleNamespace(skeleton=skel, frame_time=1 / FPS, positions=lambda: root[:, None, :])
 
 
+@pytest.mark.user_input
 def test_real_path_rescaled_to_target_height():
     t = np.arange(240) / FPS
     root_m = np.stack([1.0 + 0.02 * np.sin(5 * t), 0.8 + 0.01 * np.sin(11 * t), 2.0 + 1.1 * t], axis=1)

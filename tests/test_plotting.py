@@ -82,6 +82,7 @@ def test_follow_view_of_a_recording_marks_planted_feet(cmu_dir, tmp_path):
         assert red(np.asarray(im.convert("RGB"))) > 15
 
 
+@pytest.mark.user_input
 def test_layout_is_checked(tmp_path):
     motion, _ = _walker()
     with pytest.raises(ValueError, match="layout must be one of"):
@@ -101,6 +102,7 @@ def test_pose_and_angle_plots(tmp_path):
             assert im.format == "PNG" and im.size[0] > 100
 
 
+@pytest.mark.user_input
 def test_failed_render_leaves_nothing(tmp_path):
     motion, _ = _walker()
     with pytest.raises(ValueError, match="path"):

@@ -353,6 +353,7 @@ def test_lengths_in_one_bucket_share_one_trace():
         np.testing.assert_allclose(G, H @ H.T, rtol=1e-12, atol=1e-12 * np.abs(H @ H.T).max())
 
 
+@pytest.mark.user_input
 def test_nan_under_jit_raises_runtime_error():
     rng = np.random.default_rng(4)
     u, y = _noisy_data(rng, random_system(rng, 2, 1, 1), 200, 0.1)
@@ -391,6 +392,7 @@ def _ok_data(T=100, m=1, p=2):
     return rng.standard_normal((T, m)), rng.standard_normal((T, p))
 
 
+@pytest.mark.user_input
 @pytest.mark.parametrize(
     "make,match",
     [
@@ -408,6 +410,7 @@ def test_bad_shapes(make, match):
         po_moesp(u, y, order=2, horizon=4)
 
 
+@pytest.mark.user_input
 def test_bad_horizon_order_and_lengths():
     u, y = _ok_data()
     with pytest.raises(ValueError, match="horizon must be >= 2"):
@@ -420,6 +423,7 @@ def test_bad_horizon_order_and_lengths():
         po_moesp(u, y, order=2, horizon=20)
 
 
+@pytest.mark.user_input
 @pytest.mark.parametrize("which", ["u", "y"])
 @pytest.mark.parametrize("bad", [np.nan, np.inf])
 def test_nan_inf_rejected(which, bad):

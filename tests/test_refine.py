@@ -228,6 +228,7 @@ def test_ftol_stop_ends_no_later_at_the_same_loss(fitted):
     np.testing.assert_allclose(float(res.loss), float(cauchy.loss), rtol=1e-7)
 
 
+@pytest.mark.user_input
 def test_failed_solve_raises_unless_throw_false(fitted):
     # (BFGS here also exercises that solver path; 3 steps cannot converge.)
     with pytest.raises(Exception, match="did not converge"):
@@ -235,6 +236,7 @@ def test_failed_solve_raises_unless_throw_false(fitted):
         jax.block_until_ready(out)
 
 
+@pytest.mark.user_input
 def test_bad_inputs_raise_value_errors_naming_the_argument(fitted):
     start, u, y = fitted["start"], fitted["u"], fitted["y"]
     with pytest.raises(ValueError, match="u has 300 samples but y has 299"):

@@ -437,6 +437,7 @@ def test_make_quat_continuous():
 # ------------------------------------------------------------------------- bad input
 
 
+@pytest.mark.user_input
 @pytest.mark.parametrize(
     "call, name",
     [
@@ -472,6 +473,7 @@ def test_bad_input_raises_value_error(call, name):
         call()
 
 
+@pytest.mark.user_input
 def test_degrees_is_required():
     with pytest.raises(TypeError):
         rot.euler_to_matrix(np.zeros(3), "ZYX")  # type: ignore[call-arg]

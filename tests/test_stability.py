@@ -191,6 +191,7 @@ def test_jit_no_retracing():
     assert np.max(np.abs(np.linalg.eigvals(A))) <= 0.95
 
 
+@pytest.mark.user_input
 def test_not_reverse_differentiable_is_documented():
     # stable_lstsq is a projection step, not a differentiable layer (module docstring):
     # differentiating it must fail loudly rather than return a wrong derivative
@@ -209,6 +210,7 @@ def test_vmap():
         _check_certificate(res.A[k], res.P[k], 0.99)
 
 
+@pytest.mark.user_input
 def test_bad_input():
     X = np.random.default_rng(0).standard_normal((20, 4))
     with pytest.raises(ValueError, match="Y"):

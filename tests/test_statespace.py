@@ -17,6 +17,7 @@ def _system(rng, n=3, m=2, p=2, scale=0.5):
     return random_system(rng, n, m, p, radius=(scale, scale))
 
 
+@pytest.mark.user_input
 def test_sizes_and_shape_checks():
     m = StateSpace(np.eye(3), np.ones((3, 2)), np.ones((4, 3)), np.zeros((4, 2)))
     assert (m.nstates, m.ninputs, m.noutputs) == (3, 2, 4)
@@ -109,6 +110,7 @@ def test_simulate_no_retrace():
         run(model, jnp.asarray(rng.standard_normal((20, 2))))
 
 
+@pytest.mark.user_input
 def test_estimate_x0_matches_dense_least_squares():
     rng = np.random.default_rng(5)
     model = _system(rng, n=4, m=1, p=2, scale=0.9)

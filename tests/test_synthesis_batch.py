@@ -84,6 +84,7 @@ def test_float32_matches_float64(model, paths, batch64):
             np.testing.assert_allclose(_matrices(e32[:, :, j], order), _matrices(e64[:, :, j], order), atol=1e-3)
 
 
+@pytest.mark.user_input
 def test_bad_chunk(model, paths):
     with pytest.raises(ValueError, match="chunk"):
         synthesize_batch(model, paths, chunk=0)

@@ -135,6 +135,7 @@ def test_scene_data_positions_and_layout():
     assert runs > 0 and len(side["walks"][0]["footprints"]) == runs
 
 
+@pytest.mark.user_input
 @pytest.mark.parametrize(
     "kwargs, error, words",
     [
@@ -154,6 +155,7 @@ def test_bad_arguments_write_nothing(tmp_path, kwargs, error, words):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.user_input
 def test_overlay_needs_one_skeleton(tmp_path, cmu_walks):
     with pytest.raises(ValueError, match="layout='side'"):
         write_html(list(cmu_walks.values()), tmp_path / "w.html", layout="overlay")
@@ -163,6 +165,7 @@ def test_overlay_needs_one_skeleton(tmp_path, cmu_walks):
 # --------------------------------------------------------------------------- in the browser
 
 
+@pytest.mark.user_input
 def test_browser_reads_back_bvh(browser, cmu_dir, cmu_walks, tmp_path):
     out = write_html(list(cmu_walks.values()), tmp_path / "w.html", list(cmu_walks))
     browser.open(pathlib.Path(out).as_uri())

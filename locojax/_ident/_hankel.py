@@ -83,7 +83,7 @@ def _block_products(Z: Float[Array, "rows width"], lags: int = 3) -> Float[Array
 
 
 @eqx.filter_jit
-def lagged_correlations(w: Float[Array, "time q"], s: int) -> Float[Array, "2s q q"]:
+def lagged_correlations(w: Float[Array, "time q"], s: int) -> Float[Array, "lags q q"]:
     r"""R_k = sum_{t=0}^{T-1-k} w_t w_{t+k}^T for k = 0..2s-1.
 
     The record, zero-padded to a multiple of s, is viewed as blocks z_j = [w_{js}; ...;

@@ -4,7 +4,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from .. import _checks
 from .._statespace import StateSpace
@@ -62,8 +62,8 @@ def x0_masked(
 @eqx.filter_jit
 def estimate_x0(
     model: StateSpace,
-    u: Float[Array, "time inputs"],
-    y: Float[Array, "time outputs"],
+    u: Float[ArrayLike, "time inputs"],
+    y: Float[ArrayLike, "time outputs"],
 ) -> Float[Array, " states"]:
     r"""Least-squares initial state x0 of one experiment, with A, B, C, D known (eq. 16).
 

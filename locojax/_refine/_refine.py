@@ -60,7 +60,7 @@ import jax.scipy.linalg as jsl
 import lineax as lx
 import numpy as np
 import optimistix as optx
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from .. import _checks
 from .._ident._x0 import x0_masked
@@ -285,9 +285,9 @@ def _refine_jit(model, U, Y, mask, x0, *, max_radius, regularisation, fit, const
 
 def refine(
     model: StateSpace,
-    u: Float[Array, "time inputs"] | Sequence[Float[Array, "_ inputs"]],
-    y: Float[Array, "time outputs"] | Sequence[Float[Array, "_ outputs"]],
-    x0: Float[Array, " states"] | Float[Array, "experiments states"] | None = None,
+    u: Float[ArrayLike, "time inputs"] | Sequence[Float[ArrayLike, "_ inputs"]],
+    y: Float[ArrayLike, "time outputs"] | Sequence[Float[ArrayLike, "_ outputs"]],
+    x0: Float[ArrayLike, " states"] | Float[ArrayLike, "experiments states"] | None = None,
     *,
     fit: Sequence[str] = ("A", "B", "C", "D", "x0"),
     max_radius: float | None = 0.999,
@@ -309,36 +309,35 @@ def refine(
     exact sensitivities (default) or optimistix's Gauss-Newton / BFGS, jit-compiled end
     to end (one compilation per shape and option set).
 
-    **Arguments:**
+    Arguments:
+        model: start model, e.g. ``po_moesp(u, y, n, s, stable=True).model``; its
+          ``rho(A)`` must not exceed ``max_radius``.
+        u, y: one experiment as ``(time, inputs)`` / ``(time, outputs)`` arrays, or
+          two equal-length sequences of them (one per experiment; lengths may differ).
+        x0: initial states; ``None`` estimates them by least squares given the start
+          model (method.md eq. 16), ``(states,)`` is used for every experiment, or
+          ``(experiments, states)``.
+        fit: which of ``"A", "B", "C", "D", "x0"`` to optimise; the others are kept
+          bit-for-bit (e.g. drop ``"D"`` to keep ``D = 0``, drop ``"C"`` to fix C).
+        max_radius: spectral-radius bound kept by every iterate (stable
+          parametrisation, see the module docstring); ``None`` leaves A unconstrained.
+        regularisation: weight of the squared distance to the start (in normalised
+          units and the solver's state basis).
+        normalise: scale signals per channel by their standard deviation (also weights
+          the loss per output channel, so it reads like summed ``1 - VAF``).
+        solver: ``"levenberg_marquardt"`` (default), ``"gauss_newton"`` or ``"bfgs"``.
+        max_steps, rtol, atol: solver limits and tolerances (optimistix's
+          Cauchy termination: every parameter and residual changes by less than
+          ``atol + rtol |value|``).
+        ftol: Levenberg-Marquardt also stops when an accepted step lowers the loss by at
+          most ``ftol`` relative and predicted no more (MINPACK's test); 0 disables it.
+        throw: raise if the solve fails (e.g. ``max_steps`` reached); with ``False``
+          the best safe iterate is returned and ``status`` says what happened.
+          When the unconstrained optimum lies outside ``max_radius`` the parametrisation
+          only approaches the bound asymptotically, so expect ``max_steps`` to be reached
+          there: use ``throw=False`` (the returned iterate is still stable and no worse).
 
-    - ``model``: start model, e.g. ``po_moesp(u, y, n, s, stable=True).model``; its
-      ``rho(A)`` must not exceed ``max_radius``.
-    - ``u``, ``y``: one experiment as ``(time, inputs)`` / ``(time, outputs)`` arrays, or
-      two equal-length sequences of them (one per experiment; lengths may differ).
-    - ``x0``: initial states; ``None`` estimates them by least squares given the start
-      model (method.md eq. 16), ``(states,)`` is used for every experiment, or
-      ``(experiments, states)``.
-    - ``fit``: which of ``"A", "B", "C", "D", "x0"`` to optimise; the others are kept
-      bit-for-bit (e.g. drop ``"D"`` to keep ``D = 0``, drop ``"C"`` to fix C).
-    - ``max_radius``: spectral-radius bound kept by every iterate (stable
-      parametrisation, see the module docstring); ``None`` leaves A unconstrained.
-    - ``regularisation``: weight of the squared distance to the start (in normalised
-      units and the solver's state basis).
-    - ``normalise``: scale signals per channel by their standard deviation (also weights
-      the loss per output channel, so it reads like summed ``1 - VAF``).
-    - ``solver``: ``"levenberg_marquardt"`` (default), ``"gauss_newton"`` or ``"bfgs"``.
-    - ``max_steps``, ``rtol``, ``atol``: solver limits and tolerances (optimistix's
-      Cauchy termination: every parameter and residual changes by less than
-      ``atol + rtol |value|``).
-    - ``ftol``: Levenberg-Marquardt also stops when an accepted step lowers the loss by at
-      most ``ftol`` relative and predicted no more (MINPACK's test); 0 disables it.
-    - ``throw``: raise if the solve fails (e.g. ``max_steps`` reached); with ``False``
-      the best safe iterate is returned and ``status`` says what happened.
-      When the unconstrained optimum lies outside ``max_radius`` the parametrisation
-      only approaches the bound asymptotically, so expect ``max_steps`` to be reached
-      there: use ``throw=False`` (the returned iterate is still stable and no worse).
-
-    **Cost:** ``solver="levenberg_marquardt"`` runs the algorithm of
+    Cost: ``solver="levenberg_marquardt"`` runs the algorithm of
     ``optimistix.LevenbergMarquardt`` (same damping, trust-region update and Cauchy
     termination) with the structure exploited: at each accepted point one blocked
     sensitivity pass (:mod:`locojax._refine._sensitivity`, ``T / 16`` sequential steps instead of
@@ -348,15 +347,16 @@ def refine(
     parameters). It also stops (successfully) when a rejected step's predicted decrease
     is below rounding of the loss. Measured (2-core CPU, ``T = 2000``): 1-2 ms per step
     for n = 4, p = 2 and 4-6 ms for n = 8, p = 3.
-    ``"gauss_newton"`` and ``"bfgs"`` use optimistix through ``locojax.simulate``
-    (forward/reverse-mode derivatives through the scan, slower). The solve is a
+    ``"gauss_newton"`` and ``"bfgs"`` use optimistix on the same residuals
+    (forward/reverse-mode derivatives through the blocked simulation, slower). The solve is a
     ``lax.while_loop``: not reverse-mode differentiable.
 
-    **Returns:** a :class:`RefineResult`. ``loss <= initial_loss`` always; if the
-    solver's point would raise the loss or break the bound, a blend toward the start
-    (possibly the start itself) is returned.
+    Returns:
+        a :class:`RefineResult`. ``loss <= initial_loss`` always; if the solver's point
+        would raise the loss or break the bound, a blend toward the start (possibly the
+        start itself) is returned.
 
-    **Many models at once** (same shapes, same data)::
+    Many models at once (same shapes, same data)::
 
         batch = jax.vmap(lambda m: locojax.refine(m, u, y, throw=False))(models)
 

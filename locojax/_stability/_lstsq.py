@@ -97,7 +97,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float
+from jaxtyping import Array, ArrayLike, Bool, Float
 
 from .._lyapunov import stein
 from .._sequential import lapack_map
@@ -420,8 +420,8 @@ def _stable_lstsq_jit(X, Y, max_radius, solver="sqp"):
 
 
 def stable_lstsq(
-    X: Float[Array, "rows states"],
-    Y: Float[Array, "rows states"],
+    X: Float[ArrayLike, "rows states"],
+    Y: Float[ArrayLike, "rows states"],
     max_radius: float = 0.999,
     solver: str = "sqp",
 ) -> StableLstsqResult:

@@ -28,7 +28,7 @@ import os
 
 import numpy as np
 
-from ._bvh import _float, _read_text
+from ._text import read_number, read_text
 from ._errors import MocapFormatError
 from ._motion import Motion, Skeleton, call_batched
 
@@ -49,7 +49,7 @@ class _Bone:
 def _floats(path, line, tokens, n, what):
     if len(tokens) != n:
         raise MocapFormatError(path, line, f"{what} needs {n} numbers, got {len(tokens)}")
-    out = [_float(path, line, t, what) for t in tokens]
+    out = [read_number(path, line, t, what) for t in tokens]
     return np.array(out)
 
 
@@ -65,7 +65,7 @@ _TRANS_DOFS = ("tx", "ty", "tz")
 
 
 def _parse_asf(path):
-    lines = _read_text(path).split("\n")
+    lines = read_text(path).split("\n")
     units = {"length": 1.0, "angle": "deg"}
     root = {"order": ("TX", "TY", "TZ", "RX", "RY", "RZ"), "axis": "XYZ", "position": np.zeros(3), "orientation": np.zeros(3)}
     bones = {}
@@ -385,7 +385,7 @@ def read_amc(
     skeleton, info = read_asf(asf_path)
     index, dofs = info["index"], info["dofs"]
     n_values = [len(info["root_order"])] + [len(d) for d in dofs[1:]]
-    text = _read_text(amc_path)
+    text = read_text(amc_path)
     needed = [n for j, n in enumerate(skeleton.names) if n_values[j]]
     fast = _amc_fast(text, index, n_values, needed)
     if fast is not None:

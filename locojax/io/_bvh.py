@@ -13,13 +13,13 @@ writes, is not counted twice).
 
 import math
 import os
-import pathlib
 import warnings
 
 import numpy as np
 
 from .._atomic import atomic_write
 from ._errors import MocapFormatError
+from ._text import read_number, read_text
 from ._motion import CHANNEL_NAMES, Motion, Skeleton, call_batched
 
 
@@ -56,34 +56,6 @@ def infer_metres_per_unit(skeleton: Skeleton) -> float:
         _CANDIDATE_UNITS_M.values(),
         key=lambda u: abs(math.log(height * u / _TYPICAL_HIP_HEIGHT_M)),
     )
-
-
-def _read_text(path) -> str:
-    try:
-        raw = pathlib.Path(path).read_bytes()
-    except IsADirectoryError:
-        raise MocapFormatError(path, None, "is a directory, not a file") from None
-    if not raw.strip():
-        raise MocapFormatError(path, None, "file is empty")
-    if b"\x00" in raw:
-        raise MocapFormatError(path, None, "binary file (contains NUL bytes); expected a text mocap file")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        line = raw[: e.start].count(b"\n") + 1
-        raise MocapFormatError(path, line, "not UTF-8/ASCII text (binary or mis-encoded file)") from None
-    # CRLF, lone CR and LF all end a line; mixed endings occur in real files (131_01.bvh).
-    return text.replace("\r\n", "\n").replace("\r", "\n")
-
-
-def _float(path, line, token, what):
-    try:
-        x = float(token)
-    except ValueError:
-        raise MocapFormatError(path, line, f"{what}: {token!r} is not a number") from None
-    if not math.isfinite(x):
-        raise MocapFormatError(path, line, f"{what}: {token!r} is not finite")
-    return x
 
 
 def _rotation_order(path, line, channels) -> str:
@@ -161,7 +133,7 @@ def _parse_hierarchy(path, lines):
             need(4, "OFFSET")
             if not stack:
                 raise MocapFormatError(path, line, "OFFSET outside a joint")
-            xyz = [_float(path, tokens[pos + k][1], tokens[pos + k][0], "OFFSET") for k in (1, 2, 3)]
+            xyz = [read_number(path, tokens[pos + k][1], tokens[pos + k][0], "OFFSET") for k in (1, 2, 3)]
             top = stack[-1]
             if isinstance(top, int):
                 if offsets[top] is not None:
@@ -250,7 +222,7 @@ def read_bvh(path: "str | os.PathLike", *, metres_per_unit: float | None = None)
     """
     from .. import rotations as _rot  # JAX is only needed once the file has parsed
 
-    lines = _read_text(path).split("\n")
+    lines = read_text(path).split("\n")
     names, parents, offsets, channels, end_sites, motion_line = _parse_hierarchy(path, lines)
 
     value, i = _header_value(path, lines, motion_line + 1, "Frames:")
@@ -262,7 +234,7 @@ def read_bvh(path: "str | os.PathLike", *, metres_per_unit: float | None = None)
         raise MocapFormatError(path, i + 1, f"'Frames:' count {n_frames} is negative")
     frames_line = i + 1
     value, i = _header_value(path, lines, i + 1, "Frame Time:")
-    frame_time = _float(path, i + 1, value, "'Frame Time:'")
+    frame_time = read_number(path, i + 1, value, "'Frame Time:'")
     if frame_time <= 0:
         raise MocapFormatError(path, i + 1, f"'Frame Time:' must be positive, got {frame_time}")
 
@@ -300,7 +272,7 @@ def read_bvh(path: "str | os.PathLike", *, metres_per_unit: float | None = None)
         if data.size != n_frames * n_ch:
             for k in keep:
                 for tok in rows[k]:
-                    _float(path, first + k + 1, tok, "MOTION data")  # raises at the bad token
+                    read_number(path, first + k + 1, tok, "MOTION data")  # raises at the bad token
             raise MocapFormatError(path, first, "MOTION data could not be parsed")  # pragma: no cover
         if not np.isfinite(data).all():
             k = int(np.flatnonzero(~np.isfinite(data))[0]) // n_ch

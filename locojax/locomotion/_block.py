@@ -6,7 +6,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from .._ident import estimate_x0, po_moesp
 from .._statespace import StateSpace, simulate
@@ -27,7 +27,7 @@ class Block(eqx.Module):
     def normalise(self, u):
         return (u - self.u_mean[None, :]) / self.u_scale[None, :]
 
-    def run(self, u: Float[Array, "time inputs"], x0=None) -> Float[Array, "time outputs"]:
+    def run(self, u: Float[ArrayLike, "time inputs"], x0=None) -> Float[Array, "time outputs"] | Float[np.ndarray, "time outputs"]:
         x0 = self.x0 if x0 is None else x0
         if not any(isinstance(a, jax.core.Tracer) for a in jax.tree_util.tree_leaves((self, u, x0))):
             return _run_host(self, u, x0)

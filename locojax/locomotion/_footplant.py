@@ -601,7 +601,7 @@ def footplant_cleanup(
 ) -> Footplants:
     """Foot-plant clean-up of one motion (pure JAX: jit with the last five arguments static, vmap).
 
-    Args:
+    Arguments:
         rotations: ``(time, joints, 3, 3)`` local rotations (``v_parent = R v_child``).
         translations: ``(time, joints, 3)`` local translations, row 0 the root position
             (file units). Bone vectors are these translations (the rest offsets, as

@@ -19,6 +19,7 @@ Conventions (used by every function here and by the locomotion model):
 """
 
 import dataclasses
+from collections.abc import Sequence
 import math
 import re
 
@@ -26,7 +27,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float, Real
 
 from .. import _checks
 from ._limits import check_segments_size, check_synthesis_size, polygon_length
@@ -507,7 +508,7 @@ def bezier_path(
 
 
 def polyline_path(
-    points: Float[np.ndarray, "npoints 2"],
+    points: Real[ArrayLike, "npoints 2"] | Sequence[Sequence[float]],
     corner_radius: float = DEFAULT_CORNER_RADIUS,
     *,
     speed: float = DEFAULT_SPEED,
