@@ -44,7 +44,7 @@ Algorithm.
 5. Certified polish of the projected-gradient point: move straight towards A_ls while
    rho < r (1 - 1e-6)^2 (bisection). The residual is convex in A, so it can only drop
    along the segment; the point reached is certified by its own Stein solution. This is
-   the final step SOC takes unchecked (which the issue notes forfeits the certificate);
+   the final step SOC takes unchecked (which forfeits the certificate);
    here it is taken only as far as a certificate exists, and that certificate is checked.
 6. The result is the best *certified* candidate among the SQP point, the
    projected-gradient point and its polish, eigenvalue clipping of A_ls and A_ls scaled
