@@ -43,7 +43,7 @@ import math
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from ._paths import gait_phase, phase_features
 
@@ -77,7 +77,7 @@ def stride_frequency_of(phase: Float[np.ndarray, " time"], fps: float, trim: flo
     return float((p[-1] - p[0]) / (2 * math.pi) / ((len(p) - 1) / fps))
 
 
-def path_speed_turn(main: Float[Array, "time 3"], heading: Float[Array, " time"], fps: float):
+def path_speed_turn(main: Float[ArrayLike, "time 3"], heading: Float[ArrayLike, " time"], fps: float):
     """Walking speed (m/s, ground plane) and turn rate (rad/s, left positive) of a main path."""
     v = jnp.linalg.norm(jnp.gradient(main[:, jnp.array([0, 2])], axis=0), axis=1) * fps
     return v, jnp.gradient(heading) * fps

@@ -617,7 +617,7 @@ def split_path(
 
 
 @eqx.filter_jit
-def heading_from_path(path: Float[Array, "time 3"], *, min_step: float = 1e-4) -> Float[Array, " time"]:
+def heading_from_path(path: Float[ArrayLike, "time 3"], *, min_step: float = 1e-4) -> Float[Array, " time"]:
     """Heading (yaw about +y, radians, unwrapped) of the ground-plane tangent of ``path``.
 
     ``h_t = atan2(dx_t, dz_t)`` of the central-difference tangent, so ``h = 0`` walks along
@@ -645,9 +645,9 @@ def heading_from_path(path: Float[Array, "time 3"], *, min_step: float = 1e-4) -
 
 @eqx.filter_jit
 def path_to_heading_frame(
-    path: Float[Array, "time 3"],
+    path: Float[ArrayLike, "time 3"],
     fps: float,
-    heading: Float[Array, " time"] | None = None,
+    heading: Float[ArrayLike, " time"] | None = None,
 ) -> Float[Array, "time 3"]:
     """Pelvis velocity (m/s) in the heading frame: columns (forward, left, up).
 
@@ -675,7 +675,7 @@ STRIDE_BAND_HZ = (0.4, 1.6)
 
 
 def gait_phase(
-    lateral: Float[Array, " time"], fps: float, band: tuple[float, float] = STRIDE_BAND_HZ
+    lateral: Float[ArrayLike, " time"], fps: float, band: tuple[float, float] = STRIDE_BAND_HZ
 ) -> Float[Array, " time"]:
     """Stride phase (radians) from the pelvis's lateral sway, via the analytic signal.
 
@@ -696,7 +696,7 @@ def gait_phase(
     return jnp.angle(z)
 
 
-def phase_features(phase: Float[Array, " time"], harmonics: int) -> Float[Array, "time features"]:
+def phase_features(phase: Float[ArrayLike, " time"], harmonics: int) -> Float[Array, "time features"]:
     """[cos k phi, sin k phi] for k = 1..harmonics: inputs from which a linear model can
     build any periodic joint-angle pattern up to that harmonic of the stride."""
     k = jnp.arange(1, harmonics + 1, dtype=phase.dtype)

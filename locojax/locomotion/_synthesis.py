@@ -6,7 +6,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import ArrayLike, Float
 
 from . import chains as _chains
 from .. import rotations as _rot
@@ -223,7 +223,7 @@ def _to_motion(model, full, pelvis_R, outs, fps) -> Motion:
 
 def synthesize_batch(
     model: LocomotionModel,
-    paths: Float[Array, "batch time 3"],
+    paths: Float[ArrayLike, "batch time 3"],
     *,
     dtype=jnp.float32,
     chunk: int | None = None,
