@@ -319,7 +319,8 @@ def test_cli_never_reports_nan_metrics(tmp_path, monkeypatch):
     nan = float("nan")
     result_with_nan = {"mean_vaf": nan, "chains": {"S1": nan, "S2": 50.0}, "stable": True, "trials": []}
     monkeypatch.setattr(loco, "load_pretrained", lambda: None, raising=False)
-    monkeypatch.setattr(loco, "evaluate", lambda model, motions: result_with_nan, raising=False)
+    stand_in = types.SimpleNamespace(to_dict=lambda: result_with_nan)  # an EvaluationResult's JSON view
+    monkeypatch.setattr(loco, "evaluate", lambda model, motions: stand_in, raising=False)
     import locojax.cli as cli_mod
 
     monkeypatch.setattr(cli_mod, "load_trials", lambda files, asf, fps: [None])
