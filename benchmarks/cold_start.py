@@ -37,17 +37,22 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 _IDENTIFY_SCRIPT = r"""
 import glob, json, sys, time
+import jax.monitoring
+compiles = [0]
+jax.monitoring.register_event_duration_secs_listener(
+    lambda e, d, **k: compiles.__setitem__(0, compiles[0] + (e == "/jax/core/compile/backend_compile_duration")))
 t0 = time.perf_counter()
 from locojax.cli import load_trials
 import locojax.locomotion as loco
 files = sorted(glob.glob(sys.argv[1] + "/16/*.amc"))[: int(sys.argv[2])]
 motions = load_trials(files, sys.argv[1] + "/16/16.asf", show_progress=False)
-t1 = time.perf_counter()
+t1, c1, n1 = time.perf_counter(), time.process_time(), compiles[0]
 loco.identify_locomotion(motions)
-t2 = time.perf_counter()
+t2, c2, n2 = time.perf_counter(), time.process_time(), compiles[0]
 loco.identify_locomotion(motions)
-t3 = time.perf_counter()
-print(json.dumps({"import_load": t1 - t0, "cold": t2 - t1, "warm": t3 - t2,
+t3, c3, n3 = time.perf_counter(), time.process_time(), compiles[0]
+print(json.dumps({"import_load": t1 - t0, "cold": t2 - t1, "cold_cpu": c2 - c1, "warm": t3 - t2, "warm_cpu": c3 - c2,
+                  "compiles_load": n1, "compiles_cold": n2 - n1, "compiles_warm": n3 - n2,
                   "frames": sum(int(m.n_frames) for m in motions)}))
 """
 
@@ -126,8 +131,9 @@ def main() -> None:
                   flush=True)
 
         if not args.no_scaling:
-            print("\n| subject-16 trials | frames | first identify (empty cache) s | second, same process s |")
-            print("|---|---|---|---|")
+            print("\n| subject-16 trials | frames | first identify (no cache): wall s | CPU s | compilations "
+                  "| second, same process: wall s | CPU s | compilations |")
+            print("|---|---|---|---|---|---|---|---|")
             for k in (4, 8, 15):
                 rows = []
                 for r in range(args.repeats):
@@ -136,9 +142,10 @@ def main() -> None:
                     res = subprocess.run([sys.executable, "-c", _IDENTIFY_SCRIPT, str(data), str(k)], env=env,
                                          capture_output=True, text=True, check=True)
                     rows.append(json.loads(res.stdout.strip().splitlines()[-1]))
-                cold = statistics.median(r["cold"] for r in rows)
-                warm = statistics.median(r["warm"] for r in rows)
-                print(f"| {k} | {rows[0]['frames']} | {cold:.1f} | {warm:.2f} |", flush=True)
+                med = lambda key: statistics.median(r[key] for r in rows)
+                print(f"| {k} | {rows[0]['frames']} | {med('cold'):.1f} | {med('cold_cpu'):.1f} | "
+                      f"{rows[0]['compiles_cold']} | {med('warm'):.2f} | {med('warm_cpu'):.2f} | "
+                      f"{rows[0]['compiles_warm']} |", flush=True)
     print(f"\n# load average at end {_load()} (2 cores: above 2 the figures are inflated)")
 
 

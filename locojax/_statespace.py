@@ -8,6 +8,7 @@ inputs (an autonomous oscillator) takes ``u`` of shape ``(time, 0)``.
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 _HIGHEST = jax.lax.Precision.HIGHEST
@@ -28,10 +29,10 @@ class StateSpace(eqx.Module):
     D: Float[Array, "outputs inputs"]
 
     def __init__(self, A, B, C, D=None):
-        A, B, C = jnp.asarray(A), jnp.asarray(B), jnp.asarray(C)
+        A, B, C = _array(A), _array(B), _array(C)
         if D is None:
             D = jnp.zeros((C.shape[0] if C.ndim == 2 else 0, B.shape[1] if B.ndim == 2 else 0), A.dtype)
-        self.A, self.B, self.C, self.D = A, B, C, jnp.asarray(D)
+        self.A, self.B, self.C, self.D = A, B, C, _array(D)
 
     def __check_init__(self):
         for name in ("A", "B", "C", "D"):
@@ -66,7 +67,16 @@ class StateSpace(eqx.Module):
         """Largest eigenvalue modulus of A (< 1 means asymptotically stable)."""
         if self.nstates == 0:
             return jnp.zeros((), self.A.dtype)
+        if not isinstance(self.A, jax.core.Tracer):  # concrete: LAPACK on the host, nothing to compile
+            return jax.device_put(np.max(np.abs(np.linalg.eigvals(np.asarray(self.A)))).astype(self.A.dtype))
         return jnp.max(jnp.abs(jnp.linalg.eigvals(self.A)))
+
+
+def _array(x):
+    """``jnp.asarray(x)``; a NumPy array is copied to the device by ``device_put`` (a copy,
+    so later changes to ``x`` cannot show through; ``jnp.asarray`` compiles a program per
+    new shape for it)."""
+    return jax.device_put(np.array(x)) if isinstance(x, np.ndarray) else jnp.asarray(x)
 
 
 def _check_signal(model: StateSpace, u, x0):

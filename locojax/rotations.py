@@ -4,6 +4,11 @@ All functions are JAX (jit / vmap / grad safe), accept NumPy or JAX input and wo
 arbitrary leading batch dimensions: vectors ``(..., 3)``, matrices ``(..., 3, 3)`` and
 quaternions ``(..., 4)``.
 
+``host`` holds the same functions (`euler_to_matrix`, `matrix_to_euler`,
+`expmap_to_matrix`, `matrix_to_expmap`, `make_expmap_continuous`) run in NumPy: one
+formula, evaluated by NumPy on NumPy input, so converting a recording of any length on
+the host compiles no XLA program. They return NumPy arrays.
+
 Conventions (method.md section 2)
 ---------------------------------
 * Rotation matrices act on column vectors and map child-frame coordinates to
@@ -33,12 +38,15 @@ exact branch is fed a harmless dummy input in the small-angle region (the
 """
 
 import math
+import types
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
+
+from ._xp import namespace as _xp
 
 __all__ = [
     "euler_to_matrix",
@@ -72,13 +80,36 @@ TAIT_BRYAN_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 _SMALL_SQ = 1e-4
 
 
+#: NumPy twins of the functions decorated with `_with_host` (see the module docstring).
+host = types.SimpleNamespace()
+
+
+def _with_host(fn):
+    """``eqx.filter_jit(fn)``; ``fn`` itself, which runs in NumPy on NumPy input, as ``host.<name>``."""
+
+    def on_host(x, *args, **kwargs):
+        return fn(np.asarray(x), *args, **kwargs)
+
+    on_host.__name__, on_host.__doc__ = fn.__name__, fn.__doc__
+    setattr(host, fn.__name__, on_host)
+    return eqx.filter_jit(fn)
+
+
+def _matmul(a, b):
+    if _xp(a) is np:
+        return a @ b
+    return jnp.matmul(a, b, precision=_HIGHEST)
+
+
 # ----------------------------------------------------------------------------- checks
 
 
 def _as_float(x, name: str, trailing: tuple[int, ...], func: str) -> Array:
-    """``x`` as a floating JAX array whose trailing dims are ``trailing``, else ValueError."""
-    x = jnp.asarray(x)
-    if not jnp.issubdtype(x.dtype, jnp.floating):
+    """``x`` as a floating array (NumPy for NumPy input, else JAX) whose trailing dims are
+    ``trailing``, else ValueError."""
+    xp = _xp(x)
+    x = xp.asarray(x)
+    if not xp.issubdtype(x.dtype, xp.floating):
         x = x.astype(jnp.result_type(float))
     k = len(trailing)
     if x.ndim < k or tuple(x.shape[x.ndim - k :]) != trailing:
@@ -112,24 +143,26 @@ def _check_degrees(degrees, func: str) -> bool:
 
 def _safe_norm(x: Array, axis: int = -1) -> tuple[Array, Array, Array]:
     """(|x|^2, |x| with a finite gradient at 0, mask |x|^2 > 0)."""
-    sq = jnp.sum(x * x, axis=axis)
+    xp = _xp(x)
+    sq = xp.sum(x * x, axis=axis)
     pos = sq > 0
     # double-where: sqrt's derivative is infinite at 0, so differentiate sqrt(1) there.
-    n = jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
+    n = xp.where(pos, xp.sqrt(xp.where(pos, sq, 1.0)), 0.0)
     return sq, n, pos
 
 
 def _axis_matrix(axis: int, theta: Array) -> Array:
     """Elementary rotation about coordinate axis ``axis`` by ``theta`` rad, (..., 3, 3)."""
-    c, s = jnp.cos(theta), jnp.sin(theta)
-    o, z = jnp.ones_like(theta), jnp.zeros_like(theta)
+    xp = _xp(theta)
+    c, s = xp.cos(theta), xp.sin(theta)
+    o, z = xp.ones_like(theta), xp.zeros_like(theta)
     if axis == 0:
         rows = [[o, z, z], [z, c, -s], [z, s, c]]
     elif axis == 1:
         rows = [[c, z, s], [z, o, z], [-s, z, c]]
     else:
         rows = [[c, -s, z], [s, c, z], [z, z, o]]
-    return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
+    return xp.stack([xp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
 def _axis_quat(axis: int, theta: Array) -> Array:
@@ -156,9 +189,10 @@ def _qmul(q1: Array, q2: Array) -> Array:
 
 
 def _q2m(q: Array) -> Array:
+    xp = _xp(q)
     sq, n, pos = _safe_norm(q)
-    q = q / jnp.where(pos, n, 1.0)[..., None]
-    w, x, y, z = jnp.moveaxis(q, -1, 0)
+    q = q / xp.where(pos, n, 1.0)[..., None]
+    w, x, y, z = xp.moveaxis(q, -1, 0)
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
     wx, wy, wz = w * x, w * y, w * z
@@ -167,10 +201,11 @@ def _q2m(q: Array) -> Array:
         [2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)],
         [2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)],
     ]
-    return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
+    return xp.stack([xp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
 def _m2q(R: Array) -> Array:
+    xp = _xp(R)
     # Shepperd (1978): of the four algebraically equivalent formulas, use the one built
     # on the largest of 4w^2, 4x^2, 4y^2, 4z^2 (their sum is 4, so the largest is >= 1
     # and the normalisation below never divides by ~0). Only the *selected* unnormalised
@@ -183,34 +218,37 @@ def _m2q(R: Array) -> Array:
     tx = 1 + r00 - r11 - r22
     ty = 1 - r00 + r11 - r22
     tz = 1 - r00 - r11 + r22
-    cand_w = jnp.stack([tw, r21 - r12, r02 - r20, r10 - r01], axis=-1)  # = 4w q
-    cand_x = jnp.stack([r21 - r12, tx, r01 + r10, r02 + r20], axis=-1)  # = 4x q
-    cand_y = jnp.stack([r02 - r20, r01 + r10, ty, r12 + r21], axis=-1)  # = 4y q
-    cand_z = jnp.stack([r10 - r01, r02 + r20, r12 + r21, tz], axis=-1)  # = 4z q
-    case = jnp.argmax(jnp.stack([tw, tx, ty, tz], axis=-1), axis=-1)[..., None]
-    t = jnp.where(case == 0, cand_w, jnp.where(case == 1, cand_x, jnp.where(case == 2, cand_y, cand_z)))
-    t = t / jnp.sqrt(jnp.sum(t * t, axis=-1, keepdims=True))
+    cand_w = xp.stack([tw, r21 - r12, r02 - r20, r10 - r01], axis=-1)  # = 4w q
+    cand_x = xp.stack([r21 - r12, tx, r01 + r10, r02 + r20], axis=-1)  # = 4x q
+    cand_y = xp.stack([r02 - r20, r01 + r10, ty, r12 + r21], axis=-1)  # = 4y q
+    cand_z = xp.stack([r10 - r01, r02 + r20, r12 + r21, tz], axis=-1)  # = 4z q
+    case = xp.argmax(xp.stack([tw, tx, ty, tz], axis=-1), axis=-1)[..., None]
+    t = xp.where(case == 0, cand_w, xp.where(case == 1, cand_x, xp.where(case == 2, cand_y, cand_z)))
+    t = t / xp.sqrt(xp.sum(t * t, axis=-1, keepdims=True))
     return _canonical(t)
 
 
 def _canonical(q: Array) -> Array:
     """Sign choice q_w >= 0 (q and -q are the same rotation)."""
-    return jnp.where(q[..., :1] < 0, -q, q)
+    xp = _xp(q)
+    return xp.where(q[..., :1] < 0, -q, q)
 
 
 def _exp(v: Array) -> Array:
+    xp = _xp(v)
     theta2, theta, pos = _safe_norm(v)
     small = theta2 < _SMALL_SQ
     # double-where: the exact branch sees theta = 1 in the small-angle region so
     # sin(theta/2)/theta (0/0 at theta = 0) never enters the gradient.
-    th = jnp.where(small, 1.0, theta)
-    w = jnp.where(small, 1 - theta2 / 8 + theta2 * theta2 / 384, jnp.cos(th / 2))
+    th = xp.where(small, 1.0, theta)
+    w = xp.where(small, 1 - theta2 / 8 + theta2 * theta2 / 384, xp.cos(th / 2))
     # sin(theta/2)/theta = 1/2 - theta^2/48 + theta^4/3840 - ...
-    k = jnp.where(small, 0.5 - theta2 / 48 + theta2 * theta2 / 3840, jnp.sin(th / 2) / th)
-    return jnp.concatenate([w[..., None], k[..., None] * v], axis=-1)
+    k = xp.where(small, 0.5 - theta2 / 48 + theta2 * theta2 / 3840, xp.sin(th / 2) / th)
+    return xp.concatenate([w[..., None], k[..., None] * v], axis=-1)
 
 
 def _log(q: Array) -> Array:
+    xp = _xp(q)
     q = _canonical(q)
     w, qv = q[..., 0], q[..., 1:]
     n2, n, pos = _safe_norm(qv)
@@ -218,21 +256,23 @@ def _log(q: Array) -> Array:
     # r = n^2/w^2 ~ (theta/2)^2; truncation error r^3/7 < 2e-19 for r < 1e-6. atan2
     # (not acos) keeps the map accurate and differentiable near pi, where w -> 0.
     small = n2 < 1e-6 * w * w
-    ws = jnp.where(small, w, 1.0)
+    ws = xp.where(small, w, 1.0)
     r = n2 / (ws * ws)
     taylor = (2.0 / ws) * (1 - r / 3 + r * r / 5)
-    ns = jnp.where(small, 1.0, n)
-    wb = jnp.where(small, 1.0, w)
-    exact = 2 * jnp.arctan2(ns, wb) / ns
-    k = jnp.where(small, taylor, exact)
+    ns = xp.where(small, 1.0, n)
+    wb = xp.where(small, 1.0, w)
+    exact = 2 * xp.arctan2(ns, wb) / ns
+    k = xp.where(small, taylor, exact)
     return k[..., None] * qv
 
 
 def _euler_to_rad(angles: Array, degrees: bool) -> Array:
-    return jnp.deg2rad(angles) if degrees else angles
+    xp = _xp(angles)
+    return xp.deg2rad(angles) if degrees else angles
 
 
 def _m2e(R: Array, axes: tuple[int, int, int]) -> Array:
+    xp = _xp(R)
     i, j, k = axes
     # parity: +1 for the cyclic orders (XYZ, YZX, ZXY), -1 for the others.
     s = 1.0 if (j - i) % 3 == 1 else -1.0
@@ -242,37 +282,37 @@ def _m2e(R: Array, axes: tuple[int, int, int]) -> Array:
     # unlike asin).
     cb2 = R[..., i, i] ** 2 + R[..., i, j] ** 2
     pos = cb2 > 0
-    cb = jnp.where(pos, jnp.sqrt(jnp.where(pos, cb2, 1.0)), 0.0)
-    b = jnp.arctan2(s * R[..., i, k], cb)
+    cb = xp.where(pos, xp.sqrt(xp.where(pos, cb2, 1.0)), 0.0)
+    b = xp.arctan2(s * R[..., i, k], cb)
     # First angle a from column k: (R[j,k], R[k,k]) = cos b (-s sin a, cos a).
     # At gimbal lock (cos b ~ 0) that column carries no information about a; there only
     # a + s c (b = +pi/2) or a - s c (b = -pi/2) is defined, and the split chosen here
     # puts all of it in a: column j gives (R[j,j], s R[k,j]) = (cos, sin)(a +- s c), and
     # c (from the residual below) comes out ~0.
-    gimbal = cb <= 64 * jnp.finfo(R.dtype).eps
-    ya = jnp.where(gimbal, s * R[..., k, j], -s * R[..., j, k])
-    xa = jnp.where(gimbal, R[..., j, j], R[..., k, k])
+    gimbal = cb <= 64 * xp.finfo(R.dtype).eps
+    ya = xp.where(gimbal, s * R[..., k, j], -s * R[..., j, k])
+    xa = xp.where(gimbal, R[..., j, j], R[..., k, k])
     # atan2(0, 0) has a NaN gradient: feed (0, 1) where both are exactly zero.
     zero = (ya == 0) & (xa == 0)
-    a = jnp.arctan2(ya, jnp.where(zero, 1.0, xa))
+    a = xp.arctan2(ya, xp.where(zero, 1.0, xa))
     # Last angle c from the residual M = R_i(a)^T R = R_j(b) R_k(c), whose row j is
     # row j of R_k(c): (M[j,j], s M[j,i]) = (cos c, sin c). Computing c from a (rather
     # than from R alone) makes the round trip reproduce R to rounding error even near
     # gimbal lock, where a itself is ill-conditioned (Day 2012, "Euler angles from a
     # rotation matrix", Insomniac Games).
-    ca, sa = jnp.cos(a), jnp.sin(a)
+    ca, sa = xp.cos(a), xp.sin(a)
     mji = ca * R[..., j, i] + s * sa * R[..., k, i]
     mjj = ca * R[..., j, j] + s * sa * R[..., k, j]
     yc, xc = s * mji, mjj
     zero_c = (yc == 0) & (xc == 0)
-    c = jnp.arctan2(yc, jnp.where(zero_c, 1.0, xc))
-    return jnp.stack([a, b, c], axis=-1)
+    c = xp.arctan2(yc, xp.where(zero_c, 1.0, xc))
+    return xp.stack([a, b, c], axis=-1)
 
 
 # ----------------------------------------------------------------------------- public
 
 
-@eqx.filter_jit
+@_with_host
 def euler_to_matrix(
     angles: Float[ArrayLike, "*batch 3"], order: str, *, degrees: bool
 ) -> Float[Array, "*batch 3 3"]:
@@ -289,10 +329,10 @@ def euler_to_matrix(
     degrees = _check_degrees(degrees, "euler_to_matrix")
     ang = _euler_to_rad(_as_float(angles, "angles", (3,), "euler_to_matrix"), degrees)
     Ra, Rb, Rc = (_axis_matrix(ax, ang[..., n]) for n, ax in enumerate(axes))
-    return jnp.matmul(jnp.matmul(Ra, Rb, precision=_HIGHEST), Rc, precision=_HIGHEST)
+    return _matmul(_matmul(Ra, Rb), Rc)
 
 
-@eqx.filter_jit
+@_with_host
 def matrix_to_euler(R: Float[ArrayLike, "*batch 3 3"], order: str, *, degrees: bool) -> Float[Array, "*batch 3"]:
     r"""Rotation matrix to intrinsic Tait-Bryan Euler angles (inverse of `euler_to_matrix`).
 
@@ -307,7 +347,7 @@ def matrix_to_euler(R: Float[ArrayLike, "*batch 3 3"], order: str, *, degrees: b
     degrees = _check_degrees(degrees, "matrix_to_euler")
     R = _as_float(R, "R", (3, 3), "matrix_to_euler")
     ang = _m2e(R, axes)
-    return jnp.rad2deg(ang) if degrees else ang
+    return _xp(ang).rad2deg(ang) if degrees else ang
 
 
 @eqx.filter_jit
@@ -403,13 +443,13 @@ def quat_wxyz_to_expmap(q: Float[ArrayLike, "*batch 4"]) -> Float[Array, "*batch
     return _log(_as_float(q, "q", (4,), "quat_wxyz_to_expmap"))
 
 
-@eqx.filter_jit
+@_with_host
 def expmap_to_matrix(v: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3 3"]:
     """Exponential map ``v`` (rad) to rotation matrix (Rodrigues), via the quaternion."""
     return _q2m(_exp(_as_float(v, "v", (3,), "expmap_to_matrix")))
 
 
-@eqx.filter_jit
+@_with_host
 def matrix_to_expmap(R: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*batch 3"]:
     """Rotation matrix to exponential map ``v`` with ``|v| in [0, pi]``, via Shepperd's quaternion."""
     return _log(_m2q(_as_float(R, "R", (3, 3), "matrix_to_expmap")))
@@ -434,7 +474,7 @@ def expmap_to_euler(v: Float[ArrayLike, "*batch 3"], order: str, *, degrees: boo
     return jnp.rad2deg(ang) if degrees else ang
 
 
-@eqx.filter_jit
+@_with_host
 def make_expmap_continuous(v: Float[ArrayLike, "time *batch 3"]) -> Float[Array, "time *batch 3"]:
     r"""Remove ``2 pi`` jumps from an exp-map sequence (time on axis 0).
 
@@ -443,7 +483,8 @@ def make_expmap_continuous(v: Float[ArrayLike, "time *batch 3"]) -> Float[Array,
     kept; each later frame takes the representative nearest (Euclidean) to the previous
     *output* frame: with ``t = u . v_prev``, ``k = round((t - theta) / 2 pi)``. The result
     may have ``|v| > pi`` so that a joint turning steadily stays smooth. For ``v = 0`` the
-    axis is taken from the previous frame. Implemented with `jax.lax.scan`.
+    axis is taken from the previous frame. Implemented with `jax.lax.scan` (a loop over
+    frames in ``host.make_expmap_continuous``).
     """
     v = _as_float(v, "v", (3,), "make_expmap_continuous")
     if v.ndim < 2:
@@ -451,19 +492,27 @@ def make_expmap_continuous(v: Float[ArrayLike, "time *batch 3"]) -> Float[Array,
             f"make_expmap_continuous: `v` must have shape (time, ..., 3), got shape {tuple(v.shape)}"
         )
     two_pi = 2 * math.pi
+    xp = _xp(v)
 
     def step(prev, cur):
         _, theta, pos = _safe_norm(cur)
         _, pn, ppos = _safe_norm(prev)
         # axis: the frame's own, else (identity rotation) the previous frame's, else x.
-        ex = jnp.zeros_like(cur).at[..., 0].set(1.0)
-        u_prev = jnp.where(ppos[..., None], prev / jnp.where(ppos, pn, 1.0)[..., None], ex)
-        u = jnp.where(pos[..., None], cur / jnp.where(pos, theta, 1.0)[..., None], u_prev)
-        t = jnp.sum(u * prev, axis=-1)
-        k = jax.lax.stop_gradient(jnp.round((t - theta) / two_pi))
+        ex = xp.asarray([1.0, 0.0, 0.0], dtype=cur.dtype)
+        u_prev = xp.where(ppos[..., None], prev / xp.where(ppos, pn, 1.0)[..., None], ex)
+        u = xp.where(pos[..., None], cur / xp.where(pos, theta, 1.0)[..., None], u_prev)
+        t = xp.sum(u * prev, axis=-1)
+        k = xp.round((t - theta) / two_pi)
+        if xp is jnp:
+            k = jax.lax.stop_gradient(k)
         out = cur + (two_pi * k)[..., None] * u
         return out, out
 
+    if xp is np:
+        out = v.copy()
+        for i in range(1, v.shape[0]):
+            out[i] = step(out[i - 1], v[i])[0]
+        return out
     _, rest = jax.lax.scan(step, v[0], v[1:])
     return jnp.concatenate([v[:1], rest], axis=0)
 

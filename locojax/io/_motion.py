@@ -198,32 +198,13 @@ class Motion(eqx.Module):
         }
 
 
-def _bucket(n: int) -> int:
-    # Pad batch sizes to a few size classes (at least 256) so the jitted rotation functions
-    # compile once per size class, not once per file length.
-    # compile once per size class, not once per file length; four classes per octave
-    # keep the padding under 25%.
-    if n <= 256:
-        return 256
-    step = 1 << (int(n - 1).bit_length() - 3)
-    return -(-n // step) * step
-
-
 def call_batched(fn, x: np.ndarray, trailing: int, *args, **kwargs) -> np.ndarray:
-    """Apply a jitted ``locojax.rotations`` function to ``x`` as one padded flat batch.
+    """Apply a ``locojax.rotations`` function to the NumPy array ``x`` on the host.
 
-    ``trailing`` is the number of per-item axes of ``x`` (1 for vectors, 2 for
-    matrices). Padding items are identity rotations (zero vectors / identity matrices),
-    valid input for every rotation map.
+    Runs the function's NumPy twin (``rotations.host``, the same formula), so reading a
+    file of any length compiles no XLA program; ``trailing`` (the number of per-item
+    axes of ``x``, 1 for vectors, 2 for matrices) is checked by the function itself.
     """
-    x = np.asarray(x, dtype=np.float64)
-    lead = x.shape[: x.ndim - trailing]
-    item = x.shape[x.ndim - trailing :]
-    n = int(np.prod(lead, dtype=np.int64))
-    flat = x.reshape((n,) + item)
-    size = _bucket(n)
-    pad = np.zeros((size - n,) + item)
-    if trailing == 2:
-        pad[:] = np.eye(item[0])
-    out = np.asarray(fn(np.concatenate([flat, pad]), *args, **kwargs))[:n]
-    return out.reshape(lead + out.shape[1:])
+    from .. import rotations as _rot
+
+    return getattr(_rot.host, fn.__name__)(np.asarray(x, dtype=np.float64), *args, **kwargs)

@@ -9,6 +9,8 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._ident import estimate_x0, po_moesp
+from .._ident._x0 import x0_host
+from .._xp import namespace as _xp
 from .._statespace import StateSpace, simulate
 
 
@@ -29,27 +31,46 @@ class Block(eqx.Module):
 
     def run(self, u: Float[Array, "time inputs"], x0=None) -> Float[Array, "time outputs"]:
         x0 = self.x0 if x0 is None else x0
-        if not any(isinstance(a, jax.core.Tracer) for a in jax.tree_util.tree_leaves((self, u, x0))):
+        if not _traced(self, u, x0):
             return _run_host(self, u, x0)
         return self.y_mean[None, :] + simulate(self.model, self.normalise(u), x0)
 
     def initial_state(self, u, y) -> Float[Array, " states"]:
-        """x0 fitted to recorded ``u``, ``y`` (eq. 16)."""
+        """x0 fitted to recorded ``u``, ``y`` (eq. 16); in numpy for concrete arrays."""
+        if not _traced(self, u, y):
+            u = (np.asarray(u, np.float64) - np.asarray(self.u_mean)[None, :]) / np.asarray(self.u_scale)[None, :]
+            y = np.asarray(y, np.float64) - np.asarray(self.y_mean)[None, :]
+            return x0_host(*_matrices(self.model), [u], [y])[0]
         return estimate_x0(self.model, self.normalise(u), y - self.y_mean[None, :])
 
 
-def _run_host(block: Block, u, x0) -> np.ndarray:
-    """:meth:`Block.run` for concrete arrays, in numpy: identification runs every block on
-    every trial once, and a compiled ``simulate`` per trial length costs more than this."""
-    A, B, C, D = (np.asarray(M, np.float64) for M in (block.model.A, block.model.B, block.model.C, block.model.D))
-    u = (np.asarray(u, np.float64) - np.asarray(block.u_mean)[None, :]) / np.asarray(block.u_scale)[None, :]
+def _traced(*trees) -> bool:
+    return any(isinstance(a, jax.core.Tracer) for a in jax.tree_util.tree_leaves(trees))
+
+
+def _matrices(model: StateSpace):
+    return tuple(np.asarray(M, np.float64) for M in (model.A, model.B, model.C, model.D))
+
+
+def simulate_host(model: StateSpace, u, x0) -> np.ndarray:
+    """``simulate(model, u, x0)`` for concrete arrays, in numpy (float64): one-off runs on
+    records of any length, which a compiled ``simulate`` would compile per length."""
+    A, B, C, D = _matrices(model)
+    u = np.asarray(u, np.float64)
     BU, DU = u @ B.T, u @ D.T
     X = np.empty((u.shape[0], A.shape[0]))
     x, At = np.asarray(x0, np.float64), A.T
     for t in range(u.shape[0]):  # x_{t+1} = A x_t + B u_t (eq. 5)
         X[t] = x
         x = x @ At + BU[t]
-    return np.asarray(block.y_mean)[None, :] + X @ C.T + DU
+    return X @ C.T + DU
+
+
+def _run_host(block: Block, u, x0) -> np.ndarray:
+    """:meth:`Block.run` for concrete arrays, in numpy: identification runs every block on
+    every trial once, and a compiled ``simulate`` per trial length costs more than this."""
+    u = (np.asarray(u, np.float64) - np.asarray(block.u_mean)[None, :]) / np.asarray(block.u_scale)[None, :]
+    return np.asarray(block.y_mean)[None, :] + simulate_host(block.model, u, x0)
 
 
 def _fits(lengths, s, q) -> bool:
@@ -117,10 +138,11 @@ def zero_block(n, m, p) -> Block:
 
 def affine(block: Block):
     """B, D of ``block`` acting on physical input w = [u; 1] (normalisation folded in)."""
+    xp = _xp(block.model.B, block.u_scale)
     inv = 1.0 / block.u_scale[None, :]
     B = block.model.B * inv
     D = block.model.D * inv
     return (
-        jnp.concatenate([B, -(B @ block.u_mean)[:, None]], axis=1),
-        jnp.concatenate([D, (block.y_mean - D @ block.u_mean)[:, None]], axis=1),
+        xp.concatenate([B, -(B @ block.u_mean)[:, None]], axis=1),
+        xp.concatenate([D, (block.y_mean - D @ block.u_mean)[:, None]], axis=1),
     )

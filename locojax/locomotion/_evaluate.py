@@ -3,8 +3,6 @@
 import math
 from collections.abc import Sequence
 
-import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
 
 from . import chains as _chains
@@ -20,11 +18,6 @@ def chain_vaf(y: np.ndarray, y_hat: np.ndarray) -> float:
     """VAF of one chain over its exp-map channels, total-variance form (%):
     100 (1 - sum_j var(e_j) / sum_j var(y_j)), so near-constant channels do not dominate."""
     return float(100.0 * (1.0 - np.var(y - y_hat, axis=0).sum() / np.var(y, axis=0).sum()))
-
-
-@eqx.filter_jit
-def _drive_recorded_jit(model, main, full, n_fit, recorded):
-    return drive(model, main, full, model.fps, n_fit, recorded)
 
 
 #: Gait figures `evaluate` reports for synthesis on each trial's main path (keys of
@@ -107,13 +100,12 @@ def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: 
                 f"evaluate: trial {k} has {t.main.shape[0]} frames; it needs more than {n_fit + 10} "
                 f"({fit_seconds} s to fit initial states, then frames to score)"
             )
-        recorded = (jnp.asarray(t.pelvis_R), tuple(jnp.asarray(c) for c in t.chains))
-        full, psi, pelvis_R, outs = _drive_recorded_jit(model, jnp.asarray(t.main), jnp.asarray(t.full), n_fit, recorded)
-        outs = [np.asarray(o) for o in outs]
+        # On the host (numpy in, numpy out): nothing compiles per trial length.
+        full, psi, pelvis_R, outs = drive(model, t.main, t.full, model.fps, n_fit, (t.pelvis_R, t.chains))
         vafs = [chain_vaf(y[n_fit:], yh[n_fit:]) for y, yh in zip(t.chains, outs)]
         data = _chains.ChainData(
-            pelvis_position=np.asarray(full),
-            pelvis_rotation=np.asarray(_rot.make_expmap_continuous(_rot.matrix_to_expmap(pelvis_R))),
+            pelvis_position=full,
+            pelvis_rotation=_rot.host.make_expmap_continuous(_rot.host.matrix_to_expmap(pelvis_R)),
             chains=tuple(outs),
             lower_neck=outs[2][:, model.spec.lower_neck_columns],
             frame_time=motion.frame_time,

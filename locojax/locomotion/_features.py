@@ -2,33 +2,45 @@
 
 The heading frame: for heading psi (0 walks along +z, positive turns left) a world
 vector (x, y, z) has components (forward, left, up).
+
+Every function takes NumPy or JAX arrays: on NumPy arrays it computes in NumPy (the
+one-off features of recorded trials, no XLA program), otherwise in JAX (jit, vmap).
 """
 
-import jax.numpy as jnp
+import numpy as np
 
 from .. import rotations as _rot
+from .._xp import namespace as _xp
 from ._paths import phase_features
 from ._preset import Preset
 
 
+def _rotations(xp):
+    """The rotation maps for namespace ``xp``: their NumPy twins on the host."""
+    return _rot.host if xp is np else _rot
+
+
 def yaw_matrix(psi):
-    c, s = jnp.cos(psi), jnp.sin(psi)
-    z, o = jnp.zeros_like(psi), jnp.ones_like(psi)
-    return jnp.stack([jnp.stack([c, z, s], -1), jnp.stack([z, o, z], -1), jnp.stack([-s, z, c], -1)], -2)
+    xp = _xp(psi)
+    c, s = xp.cos(psi), xp.sin(psi)
+    z, o = xp.zeros_like(psi), xp.ones_like(psi)
+    return xp.stack([xp.stack([c, z, s], -1), xp.stack([z, o, z], -1), xp.stack([-s, z, c], -1)], -2)
 
 
 def to_heading_frame(vectors, psi):
     """World vectors (T, 3) -> (forward, left, up) components for heading psi."""
-    s, c = jnp.sin(psi), jnp.cos(psi)
-    return jnp.stack(
+    xp = _xp(vectors, psi)
+    s, c = xp.sin(psi), xp.cos(psi)
+    return xp.stack(
         [vectors[:, 0] * s + vectors[:, 2] * c, vectors[:, 0] * c - vectors[:, 2] * s, vectors[:, 1]], axis=1
     )
 
 
 def from_heading_frame(local, psi):
-    s, c = jnp.sin(psi), jnp.cos(psi)
+    xp = _xp(local, psi)
+    s, c = xp.sin(psi), xp.cos(psi)
     f, l, up = local[:, 0], local[:, 1], local[:, 2]
-    return jnp.stack([f * s + l * c, up, f * c - l * s], axis=1)
+    return xp.stack([f * s + l * c, up, f * c - l * s], axis=1)
 
 
 #: Bound (m/s^2) on the lateral-acceleration input: a recorded main path that slows to a
@@ -44,14 +56,15 @@ def path_features(preset: Preset, phase, speed, turn):
     (m/s^2, bounded by `MAX_LATERAL_ACCELERATION`; what leaning into a turn balances).
     The raw turn rate is left out: at low speed it is noise, and beside the lateral
     acceleration it only adds a nearly collinear input."""
+    xp = _xp(phase, speed, turn)
     if preset.pelvis_frame == "absolute":
-        return jnp.zeros((phase.shape[0], 0), phase.dtype)
+        return xp.zeros((phase.shape[0], 0), phase.dtype)
     z = phase_features(phase, preset.harmonics)
     if not preset.speed_inputs:
         return z
     v = speed[:, None]
-    lateral = jnp.clip(speed * turn, -MAX_LATERAL_ACCELERATION, MAX_LATERAL_ACCELERATION)[:, None]
-    return jnp.concatenate([z, v * z, v, lateral], axis=1)
+    lateral = xp.clip(speed * turn, -MAX_LATERAL_ACCELERATION, MAX_LATERAL_ACCELERATION)[:, None]
+    return xp.concatenate([z, v * z, v, lateral], axis=1)
 
 
 def ps_input(preset: Preset, full, feats):
@@ -62,28 +75,34 @@ def ps_input(preset: Preset, full, feats):
 
 def ps_target(preset: Preset, pelvis_R, psi):
     """The recorded pelvis rotation as PS output."""
+    xp = _xp(pelvis_R, psi)
+    rot = _rotations(xp)
     if preset.pelvis_frame == "absolute":
-        return _rot.matrix_to_euler(pelvis_R, "YXZ", degrees=False)[:, 1:]
-    rel = jnp.einsum("tba,tbc->tac", yaw_matrix(psi), pelvis_R)
-    return _rot.make_expmap_continuous(_rot.matrix_to_expmap(rel))
+        return rot.matrix_to_euler(pelvis_R, "YXZ", degrees=False)[:, 1:]
+    rel = xp.einsum("tba,tbc->tac", yaw_matrix(psi), pelvis_R)
+    return rot.make_expmap_continuous(rot.matrix_to_expmap(rel))
 
 
 def pelvis_rotation(preset: Preset, ps_out, psi):
     """PS output + heading -> pelvis rotation matrices (T, 3, 3)."""
+    xp = _xp(ps_out, psi)
+    rot = _rotations(xp)
     if preset.pelvis_frame == "absolute":
-        angles = jnp.concatenate([psi[:, None], ps_out], axis=1)
-        return _rot.euler_to_matrix(angles, "YXZ", degrees=False)
-    return jnp.einsum("tab,tbc->tac", yaw_matrix(psi), _rot.expmap_to_matrix(ps_out))
+        angles = xp.concatenate([psi[:, None], ps_out], axis=1)
+        return rot.euler_to_matrix(angles, "YXZ", degrees=False)
+    return xp.einsum("tab,tbc->tac", yaw_matrix(psi), rot.expmap_to_matrix(ps_out))
 
 
 def leg_trunk_input(preset: Preset, ps_out, pelvis_R, feats):
+    xp = _xp(ps_out, pelvis_R, feats)
     if preset.pelvis_frame == "absolute":
-        return _rot.make_expmap_continuous(_rot.matrix_to_expmap(pelvis_R))
-    return jnp.concatenate([ps_out, feats], axis=1)
+        rot = _rotations(xp)
+        return rot.make_expmap_continuous(rot.matrix_to_expmap(pelvis_R))
+    return xp.concatenate([ps_out, feats], axis=1)
 
 
 def arm_input(neck, feats):
-    return jnp.concatenate([neck, feats], axis=1)
+    return _xp(neck, feats).concatenate([neck, feats], axis=1)
 
 
 def chain_columns(preset: Preset, k: int) -> tuple[int, ...]:

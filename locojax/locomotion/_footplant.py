@@ -703,7 +703,12 @@ def footplant_cleanup(
 
 
 _STATIC = ("parents", "legs", "fps", "metres_per_unit", "options")
-footplant_cleanup_jit = jax.jit(footplant_cleanup, static_argnames=_STATIC)
+# One walk is cleaned once, and LLVM's optimisation of this program costs more than it
+# gains: without it the compile takes half the CPU time (about 3 s instead of 6 s) and
+# cleaning 800 frames 0.2 s instead of 0.09 s, with the same results.
+footplant_cleanup_jit = jax.jit(
+    footplant_cleanup, static_argnames=_STATIC, compiler_options={"xla_backend_optimization_level": 0}
+)
 footplant_cleanup_jit.__doc__ = "`footplant_cleanup`, jitted (keyword arguments for the static ones)."
 
 

@@ -41,10 +41,12 @@ trials against the legs' phase.
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._xp import namespace as _xp
 from ._paths import gait_phase, phase_features
 
 #: Prior for the exponent b = 1 - beta of the cadence law f ~ v^b (beta 0.42-0.54).
@@ -67,7 +69,7 @@ def _circular_mean(angles: np.ndarray, period: float = 2 * math.pi) -> float:
 def legs_phase(toe_separation: Float[np.ndarray, " time"], fps: float) -> Float[np.ndarray, " time"]:
     """Stride phase (radians, unwrapped) of a recording: the analytic-signal angle of the
     left-minus-right toe separation along the heading (m), band-passed to the stride band."""
-    return np.unwrap(np.asarray(gait_phase(jnp.asarray(toe_separation), fps)))
+    return np.unwrap(gait_phase(np.asarray(toe_separation, np.float64), fps))
 
 
 def stride_frequency_of(phase: Float[np.ndarray, " time"], fps: float, trim: float = 0.25) -> float:
@@ -78,9 +80,18 @@ def stride_frequency_of(phase: Float[np.ndarray, " time"], fps: float, trim: flo
 
 
 def path_speed_turn(main: Float[Array, "time 3"], heading: Float[Array, " time"], fps: float):
-    """Walking speed (m/s, ground plane) and turn rate (rad/s, left positive) of a main path."""
-    v = jnp.linalg.norm(jnp.gradient(main[:, jnp.array([0, 2])], axis=0), axis=1) * fps
-    return v, jnp.gradient(heading) * fps
+    """Walking speed (m/s, ground plane) and turn rate (rad/s, left positive) of a main path.
+    NumPy in, NumPy out."""
+    xp = _xp(main, heading)
+    v = xp.linalg.norm(xp.gradient(main[:, xp.asarray([0, 2])], axis=0), axis=1) * fps
+    return v, xp.gradient(heading) * fps
+
+
+def _regressors(phase, speed, speed_ref, harmonics: int):
+    z = phase_features(phase, harmonics)
+    xp = _xp(z, speed, speed_ref)
+    dv = (speed / speed_ref - 1.0)[:, None]
+    return xp.concatenate([xp.ones_like(dv), dv, z, dv * z], axis=1)
 
 
 class GaitModel(eqx.Module):
@@ -116,21 +127,25 @@ class GaitModel(eqx.Module):
         lo, hi = (float(x) for x in self.speed_range)
         return lo / SPEED_MARGIN, hi * SPEED_MARGIN
 
+    def on_host(self) -> "GaitModel":
+        """This model with NumPy leaves: its methods then compute in NumPy on NumPy input."""
+        return jax.tree_util.tree_map(np.asarray, self)
+
     def stride_frequency(self, speed):
         """The cadence law f(v) (Hz); steps per minute are 120 f."""
-        v = jnp.maximum(speed, 1e-3)
+        xp = _xp(speed, self.frequency_ref)
+        v = xp.maximum(speed, 1e-3)
         return self.frequency_ref * (v / self.speed_ref) ** self.exponent
 
     def generate_phase(self, speed: Float[Array, " time"], fps: float) -> Float[Array, " time"]:
         """phi_t = phase0 + sum_{s<t} 2 pi f(v_s) / fps (the oscillator's closed form)."""
-        inc = 2 * jnp.pi * self.stride_frequency(speed) / fps
-        return self.phase0 + jnp.concatenate([jnp.zeros((1,), inc.dtype), jnp.cumsum(inc[:-1])])
+        xp = _xp(speed, self.phase0)
+        inc = 2 * math.pi * self.stride_frequency(speed) / fps
+        return self.phase0 + xp.concatenate([xp.zeros((1,), inc.dtype), xp.cumsum(inc[:-1])])
 
     def regressors(self, phase, speed):
         """[1, dv, z, dv z] per frame, dv = v / v_ref - 1, z the harmonic states."""
-        z = phase_features(phase, self.harmonics)
-        dv = (speed / self.speed_ref - 1.0)[:, None]
-        return jnp.concatenate([jnp.ones_like(dv), dv, z, dv * z], axis=1)
+        return _regressors(phase, speed, self.speed_ref, self.harmonics)
 
     def generate_zigzag(self, phase, speed) -> Float[Array, "time 3"]:
         """The zig-zag (forward, left, up; m) the model adds to an artificial path."""
@@ -138,11 +153,12 @@ class GaitModel(eqx.Module):
 
     def phase_from_zigzag(self, zigzag: Float[Array, "time 3"], fps: float) -> Float[Array, " time"]:
         """The stride phase estimated from a recorded zig-zag (heading frame), see above."""
-        step = jnp.unwrap(gait_phase(zigzag[:, 0], fps, band=STEP_BAND_HZ))
+        xp = _xp(zigzag, self.surge_offset)
+        step = xp.unwrap(gait_phase(zigzag[:, 0], fps, band=STEP_BAND_HZ))
         half = step / 2 + self.surge_offset
         sway = gait_phase(zigzag[:, 1], fps) + self.sway_offset
-        agree = jnp.sum(jnp.cos(half - sway))  # > 0: this half cycle is the right one
-        return jnp.where(agree >= 0, half, half + jnp.pi)
+        agree = xp.sum(xp.cos(half - sway))  # > 0: this half cycle is the right one
+        return xp.where(agree >= 0, half, half + math.pi)
 
 
 def fit_gait(
@@ -181,15 +197,16 @@ def fit_gait(
         surge_offset=jnp.asarray(0.0),
         sway_offset=jnp.asarray(0.0),
     )
-    G = np.concatenate([np.asarray(tmp.regressors(jnp.asarray(p), jnp.asarray(s))) for p, s in zip(phases, speeds)])
+    G = np.concatenate([_regressors(np.asarray(p), np.asarray(s), v_ref, harmonics) for p, s in zip(phases, speeds)])
     Z = np.concatenate(zigzags)
     W = np.linalg.lstsq(G, Z, rcond=None)[0].T
 
     surge, sway = [], []
     for p, z in zip(phases, zigzags):
-        step = np.unwrap(np.asarray(gait_phase(jnp.asarray(z[:, 0]), fps, band=STEP_BAND_HZ)))
+        z = np.asarray(z, np.float64)
+        step = np.unwrap(gait_phase(z[:, 0], fps, band=STEP_BAND_HZ))
         surge.append(p - step / 2)
-        sway.append(p - np.asarray(gait_phase(jnp.asarray(z[:, 1]), fps)))
+        sway.append(p - gait_phase(z[:, 1], fps))
     return eqx.tree_at(
         lambda g: (g.zigzag, g.surge_offset, g.sway_offset),
         tmp,

@@ -55,24 +55,26 @@ def trial_signals(motion: Motion, spec) -> TrialSignals:
     fps = 1.0 / data.frame_time
     full = np.asarray(data.pelvis_position, np.float64)
     main, _ = split_path(full, fps)
+    # Everything here runs in NumPy on the host: one-off work on arrays of the trial's
+    # own length, which jitted code would compile anew for every length.
     psi = heading_from_path(main)
-    speed, turn = path_speed_turn(jnp.asarray(main), psi, fps)
-    pelvis_R = np.asarray(_rot.expmap_to_matrix(data.pelvis_rotation))
+    speed, turn = path_speed_turn(main, psi, fps)
+    pelvis_R = _rot.host.expmap_to_matrix(data.pelvis_rotation)
     sk = motion.skeleton
     pos = motion.positions() * sk.metres_per_unit
     toes = [sk.index(spec.chains[k][1][-1]) for k in (0, 1)]
-    separation = to_heading_frame(jnp.asarray(pos[:, toes[0]] - pos[:, toes[1]]), psi)[:, 0]
+    separation = to_heading_frame(pos[:, toes[0]] - pos[:, toes[1]], psi)[:, 0]
     return TrialSignals(
         main=main,
         full=full,
-        psi=np.asarray(psi),
+        psi=psi,
         pelvis_R=pelvis_R,
         chains=tuple(np.asarray(c, np.float64) for c in data.chains),
         fps=fps,
-        zigzag=np.asarray(to_heading_frame(jnp.asarray(full - main), psi)),
-        speed=np.asarray(speed),
-        turn=np.asarray(turn),
-        phase=legs_phase(np.asarray(separation), fps),
+        zigzag=to_heading_frame(full - main, psi),
+        speed=speed,
+        turn=turn,
+        phase=legs_phase(separation, fps),
     )
 
 

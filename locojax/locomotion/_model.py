@@ -50,6 +50,7 @@ import json
 import os
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -162,12 +163,16 @@ class LocomotionModel(eqx.Module):
                     f"supports ({FORMAT_VERSION}); upgrade locojax"
                 )
             shapes = header["shapes"]
-            like_blocks = [zero_block(*shapes[k]) for k in ("PS",) + CHAIN_NAMES]
-            like = (like_blocks[0], tuple(like_blocks[1:6]), zero_gait(header["gait_harmonics"]), jnp.zeros(()), jnp.zeros(()))
+
+            def zeros():
+                blocks = [zero_block(*shapes[k]) for k in ("PS",) + CHAIN_NAMES]
+                return (blocks[0], tuple(blocks[1:6]), zero_gait(header["gait_harmonics"]), jnp.zeros(()), jnp.zeros(()))
+
+            like = jax.eval_shape(zeros)  # shapes only: nothing is computed or compiled
             data = f.read()
         _check_data(path, header, data)
         try:
-            ps, chains, gait, height, speed = eqx.tree_deserialise_leaves(io.BytesIO(data), like)
+            ps, chains, gait, height, speed = eqx.tree_deserialise_leaves(io.BytesIO(data), like, filter_spec=_load_leaf)
         except Exception as e:  # equinox raises various errors on truncated data
             raise ValueError(f"{os.fspath(path)}: corrupt or truncated model data ({e})") from None
         return cls(
@@ -182,6 +187,16 @@ class LocomotionModel(eqx.Module):
             frame_time=float(header["frame_time"]),
         )
 
+
+def _load_leaf(f, like):
+    """One saved array, put on the device as it is (``jnp.asarray`` would compile a copy
+    for every shape)."""
+    if isinstance(like, jax.ShapeDtypeStruct):
+        x = np.load(f)
+        if x.shape != like.shape:
+            raise ValueError(f"array of shape {x.shape} where the header says {like.shape}")
+        return jax.device_put(x.astype(like.dtype, copy=False))
+    return eqx.default_deserialise_filter_spec(f, like)
 
 
 def _check_data(path, header: dict, data: bytes) -> None:

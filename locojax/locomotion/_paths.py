@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._xp import namespace as _xp
 from ._limits import check_segments_size, check_synthesis_size, polygon_length
 
 # Dense tracing step of the ground-plane curve before arc-length resampling. The linear
@@ -617,10 +618,9 @@ def split_path(
     return main, x - main
 
 
-# --------------------------------------------------------------------------- heading (JAX)
+# --------------------------------------------------------------------------- heading
 
 
-@eqx.filter_jit
 def heading_from_path(path: Float[Array, "time 3"], *, min_step: float = 1e-4) -> Float[Array, " time"]:
     """Heading (yaw about +y, radians, unwrapped) of the ground-plane tangent of ``path``.
 
@@ -631,20 +631,34 @@ def heading_from_path(path: Float[Array, "time 3"], *, min_step: float = 1e-4) -
     so it stays finite and continuous. Pass the *main* path of `split_path` for a real
     trial: the zig-zag would otherwise swing the heading at the stride frequency.
 
-    JAX-traceable: works under ``jit`` and ``vmap``.
+    JAX-traceable: works under ``jit`` and ``vmap``. A NumPy ``path`` is computed in
+    NumPy (same formula, NumPy result, no XLA program).
     """
-    path = jnp.asarray(path)
-    ground = path[:, jnp.array([0, 2])]
-    tangent = jnp.gradient(ground, axis=0)
-    step = jnp.linalg.norm(tangent, axis=1)
+    if isinstance(path, np.ndarray):
+        return _heading(path, min_step)
+    return _heading_jit(path, min_step)
+
+
+@eqx.filter_jit
+def _heading_jit(path, min_step):
+    return _heading(jnp.asarray(path), min_step)
+
+
+def _heading(path, min_step):
+    xp = _xp(path)
+    ground = path[:, xp.asarray([0, 2])]
+    tangent = xp.gradient(ground, axis=0)
+    step = xp.linalg.norm(tangent, axis=1)
     moving = step > min_step
-    raw = jnp.arctan2(tangent[:, 0], tangent[:, 1])
-    idx = jnp.arange(path.shape[0])
-    last = jax.lax.cummax(jnp.where(moving, idx, -1), axis=0)  # last moving sample so far
-    first = jnp.argmax(moving)  # first moving sample (0 if none)
-    src = jnp.where(last >= 0, last, first)
-    held = jnp.where(jnp.any(moving), raw[src], jnp.zeros_like(raw))
-    return jnp.unwrap(held)
+    raw = xp.arctan2(tangent[:, 0], tangent[:, 1])
+    idx = xp.arange(path.shape[0])
+    held_idx = xp.where(moving, idx, -1)
+    # last moving sample so far
+    last = np.maximum.accumulate(held_idx) if xp is np else jax.lax.cummax(held_idx, axis=0)
+    first = xp.argmax(moving)  # first moving sample (0 if none)
+    src = xp.where(last >= 0, last, first)
+    held = xp.where(xp.any(moving), raw[src], xp.zeros_like(raw))
+    return xp.unwrap(held)
 
 
 @eqx.filter_jit
@@ -671,7 +685,7 @@ def path_to_heading_frame(
     return jnp.stack([forward, left, v[:, 1]], axis=1)
 
 
-# --------------------------------------------------------------------------- gait phase (JAX)
+# --------------------------------------------------------------------------- gait phase
 
 #: Pass band (Hz) of the lateral sway used to estimate the stride phase: walking strides
 #: run at 0.7-1.1 Hz; the step frequency (twice that) must stay outside.
@@ -688,21 +702,24 @@ def gait_phase(
     one after the oscillation model added its zig-zag). The sway is mirror-padded on both
     sides (to limit edge ringing), band-passed to ``band`` and turned into its analytic
     signal in the frequency domain (a Hilbert transform); the phase is its angle, wrapped
-    to (-pi, pi]. JAX-traceable (``jit``, ``vmap``).
+    to (-pi, pi]. JAX-traceable (``jit``, ``vmap``); NumPy in, NumPy out (no XLA program).
     """
-    x = jnp.asarray(lateral)
-    x = x - jnp.mean(x)
+    xp = _xp(lateral)
+    x = xp.asarray(lateral)
+    x = x - xp.mean(x)
     T = x.shape[0]
-    padded = jnp.concatenate([x[::-1], x, x[::-1]])
-    f = jnp.fft.fftfreq(3 * T, d=1.0 / fps)
-    gain = jnp.where((f > band[0]) & (f < band[1]), 2.0, 0.0)  # positive band only: analytic
-    z = jnp.fft.ifft(jnp.fft.fft(padded) * gain)[T : 2 * T]
-    return jnp.angle(z)
+    padded = xp.concatenate([x[::-1], x, x[::-1]])
+    f = xp.fft.fftfreq(3 * T, d=1.0 / fps)
+    gain = xp.where((f > band[0]) & (f < band[1]), 2.0, 0.0)  # positive band only: analytic
+    z = xp.fft.ifft(xp.fft.fft(padded) * gain)[T : 2 * T]
+    return xp.angle(z)
 
 
 def phase_features(phase: Float[Array, " time"], harmonics: int) -> Float[Array, "time features"]:
     """[cos k phi, sin k phi] for k = 1..harmonics: inputs from which a linear model can
-    build any periodic joint-angle pattern up to that harmonic of the stride."""
-    k = jnp.arange(1, harmonics + 1, dtype=phase.dtype)
+    build any periodic joint-angle pattern up to that harmonic of the stride. NumPy in,
+    NumPy out."""
+    xp = _xp(phase)
+    k = xp.arange(1, harmonics + 1, dtype=phase.dtype)
     arg = phase[:, None] * k[None, :]
-    return jnp.stack([jnp.cos(arg), jnp.sin(arg)], axis=2).reshape(phase.shape[0], 2 * harmonics)
+    return xp.stack([xp.cos(arg), xp.sin(arg)], axis=2).reshape(phase.shape[0], 2 * harmonics)

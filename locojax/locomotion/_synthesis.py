@@ -12,8 +12,10 @@ from . import chains as _chains
 from .. import rotations as _rot
 from .._statespace import StateSpace, simulate
 from .._ident import estimate_x0
+from .._ident._x0 import x0_host
 from ..io import Motion
-from ._block import Block, affine
+from .._xp import namespace as _xp
+from ._block import Block, affine, simulate_host
 from ._features import (
     chain_columns,
     from_heading_frame,
@@ -32,10 +34,20 @@ from ._paths import heading_from_path, split_path
 from ._preset import Preset
 
 
+def _put(M, idx, value):
+    """``M`` with ``M[idx] = value``: in place for a NumPy array, ``.at[].set`` for JAX."""
+    if isinstance(M, np.ndarray):
+        M[idx] = value
+        return M
+    return M.at[idx].set(value)
+
+
 def _scatter_columns(M, cols, width):
     """M (rows, len(cols) + 1) acting on [u[cols]; 1] -> acting on [u (width); 1]."""
-    out = jnp.zeros((M.shape[0], width + 1), M.dtype)
-    return out.at[:, jnp.array(cols, dtype=int)].set(M[:, :-1]).at[:, -1].set(M[:, -1])
+    xp = _xp(M)
+    out = xp.zeros((M.shape[0], width + 1), M.dtype)
+    out = _put(out, (slice(None), xp.asarray(cols, dtype=int)), M[:, :-1])
+    return _put(out, (slice(None), -1), M[:, -1])
 
 
 def chain_cascade(model_chains: tuple["Block", ...], neck: tuple[int, int], preset: "Preset", width: int) -> StateSpace:
@@ -51,7 +63,7 @@ def chain_cascade(model_chains: tuple["Block", ...], neck: tuple[int, int], pres
     where G_a maps the neck channels into arm a's state. Its spectral radius is the
     largest of the five, and one ``lax.scan`` rolls out all five chains at once.
     Every block's input normalisation and output mean are folded into B, D via the
-    constant channel of w.
+    constant channel of w. Blocks with NumPy leaves give a NumPy system.
     """
     lo, hi = neck
     trunk = model_chains[2]
@@ -61,20 +73,21 @@ def chain_cascade(model_chains: tuple["Block", ...], neck: tuple[int, int], pres
     ps_ = [b.model.noutputs for b in model_chains]
     so, po = np.cumsum([0] + ns), np.cumsum([0] + ps_)
     dt = trunk.model.A.dtype  # float32 in batch synthesis: keep it
-    A = jnp.zeros((so[-1], so[-1]), dt)
-    B = jnp.zeros((so[-1], width + 1), dt)
-    C = jnp.zeros((po[-1], so[-1]), dt)
-    D = jnp.zeros((po[-1], width + 1), dt)
+    xp = _xp(trunk.model.A)
+    A = xp.zeros((so[-1], so[-1]), dt)
+    B = xp.zeros((so[-1], width + 1), dt)
+    C = xp.zeros((po[-1], so[-1]), dt)
+    D = xp.zeros((po[-1], width + 1), dt)
     t3 = slice(so[2], so[3])
     for k, b in enumerate(model_chains):
         xs, ys = slice(so[k], so[k + 1]), slice(po[k], po[k + 1])
         Bk, Dk = affine(b)
-        A = A.at[xs, xs].set(b.model.A)
-        C = C.at[ys, xs].set(b.model.C)
+        A = _put(A, (xs, xs), b.model.A)
+        C = _put(C, (ys, xs), b.model.C)
         if k < 3:
             cols = chain_columns(preset, k)
-            B = B.at[xs].set(_scatter_columns(Bk, cols, width))
-            D = D.at[ys].set(_scatter_columns(Dk, cols, width))
+            B = _put(B, xs, _scatter_columns(Bk, cols, width))
+            D = _put(D, ys, _scatter_columns(Dk, cols, width))
             continue
         # arm input a = F_x x3 + F_w w (physical units)
         fx, fw = [], []
@@ -83,19 +96,21 @@ def chain_cascade(model_chains: tuple["Block", ...], neck: tuple[int, int], pres
             fw.append(D3[lo:hi])
         if preset.phase_inputs[k]:
             nf = preset.n_features
-            fx.append(jnp.zeros((nf, trunk.model.nstates), dt))
-            fw.append(jnp.eye(nf, width + 1, 3, dtype=dt))
-        F_x, F_w = jnp.concatenate(fx, axis=0), jnp.concatenate(fw, axis=0)
-        e_const = jnp.eye(1, width + 1, width, dtype=dt)
-        A = A.at[xs, t3].set(Bk[:, :-1] @ F_x)
-        C = C.at[ys, t3].set(Dk[:, :-1] @ F_x)
-        B = B.at[xs].set(Bk[:, :-1] @ F_w + Bk[:, -1:] * e_const)
-        D = D.at[ys].set(Dk[:, :-1] @ F_w + Dk[:, -1:] * e_const)
+            fx.append(xp.zeros((nf, trunk.model.nstates), dt))
+            fw.append(xp.eye(nf, width + 1, 3, dtype=dt))
+        F_x, F_w = xp.concatenate(fx, axis=0), xp.concatenate(fw, axis=0)
+        e_const = xp.eye(1, width + 1, width, dtype=dt)
+        A = _put(A, (xs, t3), Bk[:, :-1] @ F_x)
+        C = _put(C, (ys, t3), Dk[:, :-1] @ F_x)
+        B = _put(B, xs, Bk[:, :-1] @ F_w + Bk[:, -1:] * e_const)
+        D = _put(D, ys, Dk[:, :-1] @ F_w + Dk[:, -1:] * e_const)
     return StateSpace(A, B, C, D)
 
 
 def _with_one(u):
-    return jnp.concatenate([u, jnp.ones((u.shape[0], 1), u.dtype)], axis=1)
+    xp = _xp(u)
+    return xp.concatenate([u, xp.ones((u.shape[0], 1), u.dtype)], axis=1)
+
 
 
 def _split_outputs(y, model_chains):
@@ -112,16 +127,20 @@ def drive(model: LocomotionModel, main, full, fps, n_fit: int = 0, recorded=None
     ``recorded`` (pelvis rotations and chain outputs of a trial) the initial states of
     PS and of the chains are fitted to its first ``n_fit`` frames (eq. 16); otherwise
     the stored defaults are used. Returns the full path, heading, pelvis rotations and
-    the five chain exp-map arrays. JAX-traceable (jit, vmap).
+    the five chain exp-map arrays. JAX-traceable (jit, vmap). On NumPy paths (and
+    ``recorded``) it runs in NumPy on the host and returns NumPy arrays: the same
+    formulas, and no program compiled for the path's length.
     """
     preset = model.preset
+    host = _xp(main) is np and (full is None or _xp(full) is np)
+    gait = model.gait.on_host() if host else model.gait
     psi = heading_from_path(main)
     speed, turn = path_speed_turn(main, psi, fps)
     if full is None:
-        phase = model.gait.generate_phase(speed, fps)
-        full = main + from_heading_frame(model.gait.generate_zigzag(phase, speed), psi)
+        phase = gait.generate_phase(speed, fps)
+        full = main + from_heading_frame(gait.generate_zigzag(phase, speed), psi)
     else:
-        phase = model.gait.phase_from_zigzag(to_heading_frame(full - main, psi), fps)
+        phase = gait.phase_from_zigzag(to_heading_frame(full - main, psi), fps)
     feats = path_features(preset, phase, speed, turn)
     ps_in = ps_input(preset, full, feats)
     ps_x0 = None
@@ -131,6 +150,15 @@ def drive(model: LocomotionModel, main, full, fps, n_fit: int = 0, recorded=None
     ps_out = model.ps.run(ps_in, ps_x0)
     pelvis_R = pelvis_rotation(preset, ps_out, psi)
     w = _with_one(leg_trunk_input(preset, ps_out, pelvis_R, feats))
+    if host:
+        blocks = jax.tree_util.tree_map(np.asarray, model.chains)
+        cascade = chain_cascade(blocks, model.neck_columns, preset, w.shape[1] - 1)
+        if recorded is not None:
+            y_rec = np.concatenate([np.asarray(c, np.float64) for c in recorded[1]], axis=1)
+            x0 = x0_host(cascade.A, cascade.B, cascade.C, cascade.D, [w[:n_fit]], [y_rec[:n_fit]])[0]
+        else:
+            x0 = np.concatenate([np.asarray(b.x0, np.float64) for b in model.chains])
+        return full, psi, pelvis_R, _split_outputs(simulate_host(cascade, w, x0), model.chains)
     cascade = chain_cascade(model.chains, model.neck_columns, preset, w.shape[1] - 1)
     if recorded is not None:
         y_rec = jnp.concatenate(recorded[1], axis=1)
@@ -204,17 +232,13 @@ def synthesize(
 
 def walk(model: LocomotionModel, main, full=None, fps: float | None = None) -> Motion:
     """`synthesize` without the checks: main path (and recorded full path, or None)."""
-    full, psi, pelvis_R, outs = _drive_jit(model, jnp.asarray(main), None if full is None else jnp.asarray(full))
-    return _to_motion(model, np.asarray(full), np.asarray(pelvis_R), [np.asarray(o) for o in outs], fps)
-
-
-@eqx.filter_jit
-def _drive_jit(model, main, full):
-    return drive(model, main, full, model.fps)
+    main = np.asarray(main, np.float64)
+    full, psi, pelvis_R, outs = drive(model, main, None if full is None else np.asarray(full, np.float64), model.fps)
+    return _to_motion(model, full, pelvis_R, outs, fps)
 
 
 def _to_motion(model, full, pelvis_R, outs, fps) -> Motion:
-    pelvis_v = np.asarray(_rot.make_expmap_continuous(_rot.matrix_to_expmap(pelvis_R)))
+    pelvis_v = _rot.host.make_expmap_continuous(_rot.host.matrix_to_expmap(pelvis_R))
     dst = model.fps if fps is None else float(fps)
     if not dst > 0:
         raise ValueError(f"fps must be positive, got {fps}")

@@ -34,7 +34,7 @@ import equinox as eqx
 import numpy as np
 from jaxtyping import Float
 
-from ..io._motion import Motion, Skeleton, call_batched
+from ..io._motion import Motion, Skeleton
 
 
 CHAIN_NAMES = ("left_leg", "right_leg", "trunk", "left_arm", "right_arm")
@@ -231,8 +231,7 @@ class ChainData(eqx.Module):
 def _expmap(rot: np.ndarray) -> np.ndarray:
     from .. import rotations as _rot
 
-    v = call_batched(_rot.matrix_to_expmap, rot, 2)
-    return np.asarray(_rot.make_expmap_continuous(v))
+    return _rot.host.make_expmap_continuous(_rot.host.matrix_to_expmap(np.asarray(rot, np.float64)))
 
 
 def motion_to_chains(motion: Motion, spec: ChainSpec | None = None) -> ChainData:
@@ -287,7 +286,7 @@ def chains_to_motion(data: ChainData, spec: ChainSpec, skeleton: Skeleton) -> Mo
             )
     t, n_j = data.n_frames, skeleton.n_joints
     v = np.concatenate([np.asarray(data.pelvis_rotation)[:, None]] + [np.asarray(c).reshape(t, -1, 3) for c in data.chains], axis=1)
-    mats = call_batched(_rot.expmap_to_matrix, v, 1)
+    mats = _rot.host.expmap_to_matrix(np.asarray(v, np.float64))
     rotations = np.broadcast_to(np.eye(3), (t, n_j, 3, 3)).copy()
     pelvis = skeleton.index(spec.pelvis)
     rotations[:, pelvis] = mats[:, 0]  # ancestors of the pelvis stay identity: local = world
