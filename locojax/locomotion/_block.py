@@ -127,8 +127,10 @@ def fit_block(us, ys, order, horizon, *, stable, max_radius, name="block") -> tu
         max_radius=max_radius,
         x0_samples=None,
     )
-    block = Block(res.model, jnp.asarray(u_mean), jnp.asarray(u_scale), jnp.asarray(y_mean), res.x0[0])
-    return block, list(res.x0)
+    x0s = np.asarray(res.x0)
+    # device_put, not jnp.asarray, and NumPy indexing: neither compiles a program per shape
+    block = Block(res.model, *(jax.device_put(np.asarray(a, np.float64)) for a in (u_mean, u_scale, y_mean, x0s[0])))
+    return block, list(x0s)
 
 
 def zero_block(n, m, p) -> Block:

@@ -187,15 +187,16 @@ def fit_gait(
     b = (n * sxy - sx * sy) / (n * sxx - sx * sx)
     a = (sy - b * sx) / n
 
+    put = lambda x: jax.device_put(np.asarray(x, np.float64))  # no program compiled, unlike jnp.asarray
     tmp = GaitModel(
-        frequency_ref=jnp.asarray(math.exp(a)),
-        exponent=jnp.asarray(b),
-        speed_ref=jnp.asarray(v_ref),
-        speed_range=jnp.asarray([v.min(), v.max()]),
-        zigzag=jnp.zeros((3, 2 + 4 * harmonics)),
-        phase0=jnp.asarray(float(phases[0][0])),
-        surge_offset=jnp.asarray(0.0),
-        sway_offset=jnp.asarray(0.0),
+        frequency_ref=put(math.exp(a)),
+        exponent=put(b),
+        speed_ref=put(v_ref),
+        speed_range=put([v.min(), v.max()]),
+        zigzag=put(np.zeros((3, 2 + 4 * harmonics))),
+        phase0=put(float(phases[0][0])),
+        surge_offset=put(0.0),
+        sway_offset=put(0.0),
     )
     G = np.concatenate([_regressors(np.asarray(p), np.asarray(s), v_ref, harmonics) for p, s in zip(phases, speeds)])
     Z = np.concatenate(zigzags)
@@ -211,9 +212,9 @@ def fit_gait(
         lambda g: (g.zigzag, g.surge_offset, g.sway_offset),
         tmp,
         (
-            jnp.asarray(W),
-            jnp.asarray(_circular_mean(np.concatenate(surge), period=math.pi)),
-            jnp.asarray(_circular_mean(np.concatenate(sway))),
+            put(W),
+            put(_circular_mean(np.concatenate(surge), period=math.pi)),
+            put(_circular_mean(np.concatenate(sway))),
         ),
     )
 
