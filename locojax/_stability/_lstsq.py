@@ -320,12 +320,16 @@ def _towards(A, A_target, radius, steps=30, run=True):
 
 @eqx.filter_jit
 @eqx.debug.assert_max_traces(max_traces=None)  # counts traces (tests check no retracing)
-def _stable_lstsq_jit(X, Y, max_radius, solver="sqp"):
-    X = eqx.error_if(X, ~jnp.all(jnp.isfinite(X)), "stable_lstsq: X contains NaN or inf")
-    Y = eqx.error_if(Y, ~jnp.all(jnp.isfinite(Y)), "stable_lstsq: Y contains NaN or inf")
-    r = eqx.error_if(
-        max_radius, ~((max_radius > 0) & (max_radius <= 1)), "stable_lstsq: max_radius must be in (0, 1]"
-    )
+def _stable_lstsq_jit(X, Y, max_radius, solver="sqp", checked=False):
+    # ``checked``: the values were checked on the host. The in-program checks are host
+    # callbacks, and JAX's persistent cache keeps no program with one.
+    r = max_radius
+    if not checked:
+        X = eqx.error_if(X, ~jnp.all(jnp.isfinite(X)), "stable_lstsq: X contains NaN or inf")
+        Y = eqx.error_if(Y, ~jnp.all(jnp.isfinite(Y)), "stable_lstsq: Y contains NaN or inf")
+        r = eqx.error_if(
+            max_radius, ~((max_radius > 0) & (max_radius <= 1)), "stable_lstsq: max_radius must be in (0, 1]"
+        )
     n = X.shape[1]
     dtype = X.dtype
     eye = jnp.eye(n, dtype=dtype)
@@ -492,7 +496,10 @@ def stable_lstsq(
         raise ValueError(f"stable_lstsq: solver must be 'sqp', 'fista' or 'jaxopt', got {solver!r}")
     if any(isinstance(M, jax.core.Tracer) for M in (X, Y, max_radius)):
         return _SEQUENTIAL_UNDER_VMAP[solver](X, Y, max_radius)  # perhaps under vmap
-    return _stable_lstsq_jit(X, Y, max_radius, solver)
+    r = np.asarray(max_radius)
+    if r.shape == () and not (0.0 < float(r) <= 1.0):
+        raise ValueError(f"stable_lstsq: max_radius must be in (0, 1], got {float(r)}")
+    return _stable_lstsq_jit(X, Y, max_radius, solver, checked=r.shape == ())
 
 
 def _sequential_under_vmap(solver: str):
