@@ -7,6 +7,7 @@ rotation conversions, features, PO-MOESP, simulation) runs in NumPy on the host.
 """
 
 import contextlib
+import functools
 
 import jax.monitoring
 import numpy as np
@@ -105,7 +106,7 @@ def test_host_features_equal_the_jax_ones():
         host = _features.ps_target(preset, R[:, 0], psi)
         assert isinstance(host, np.ndarray)
         np.testing.assert_allclose(
-            host, jax.jit(lambda R, p: _features.ps_target(preset, R, p))(jnp.asarray(R[:, 0]), jnp.asarray(psi)),
+            host, jax.jit(functools.partial(_features.ps_target, preset))(jnp.asarray(R[:, 0]), jnp.asarray(psi)),
             rtol=0, atol=1e-12,
         )
     np.testing.assert_allclose(
