@@ -124,7 +124,7 @@ class GaitModel(eqx.Module):
 
     def allowed_speeds(self) -> tuple[float, float]:
         """Speeds (m/s) synthesis accepts: the identified range widened by `SPEED_MARGIN`."""
-        lo, hi = (float(x) for x in self.speed_range)
+        lo, hi = (float(x) for x in np.asarray(self.speed_range))  # NumPy: no program to index it
         return lo / SPEED_MARGIN, hi * SPEED_MARGIN
 
     def on_host(self) -> "GaitModel":

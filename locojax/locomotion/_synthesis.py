@@ -201,7 +201,7 @@ def check_speed(model: LocomotionModel, main, *, real: bool = False) -> None:
     v = np.linalg.norm(np.diff(np.asarray(main)[:, [0, 2]], axis=0), axis=1) * model.fps
     checked = np.array([np.median(v)]) if real else v
     if checked.size and (checked.min() < lo or checked.max() > hi):
-        id_lo, id_hi = (float(x) for x in model.gait.speed_range)
+        id_lo, id_hi = (float(x) for x in np.asarray(model.gait.speed_range))
         what = f"median speed {checked[0]:.3g}" if real else f"speeds {checked.min():.3g}-{checked.max():.3g}"
         raise ValueError(
             f"path {what} m/s are outside what this model can walk: it was identified on "
