@@ -48,6 +48,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Real
 
+from ._xp import namespace as _xp
+
 
 class _InputType:
     """``_Input["*batch 3"]``: what the conversions accept, arrays (numpy or JAX) of real
@@ -67,8 +69,9 @@ class _OutputType:
 
 _Input = _InputType()
 _Output = _OutputType()
+#: The private formulas run on JAX or NumPy arrays alike (one formula, two namespaces).
+_Array = Array | np.ndarray | np.generic
 
-from ._xp import namespace as _xp
 
 __all__ = [
     "euler_to_matrix",
@@ -126,7 +129,7 @@ def _matmul(a, b):
 # ----------------------------------------------------------------------------- checks
 
 
-def _as_float(x, name: str, trailing: tuple[int, ...], func: str) -> Array:
+def _as_float(x, name: str, trailing: tuple[int, ...], func: str) -> _Array:
     """``x`` as a floating array (NumPy for NumPy input, else JAX) whose trailing dims are
     ``trailing``, else ValueError."""
     xp = _xp(x)
@@ -163,7 +166,7 @@ def _check_degrees(degrees, func: str) -> bool:
 # ---------------------------------------------------------------------- small helpers
 
 
-def _safe_norm(x: Array, axis: int = -1) -> tuple[Array, Array, Array]:
+def _safe_norm(x: _Array, axis: int = -1) -> tuple[_Array, _Array, _Array]:
     """(|x|^2, |x| with a finite gradient at 0, mask |x|^2 > 0)."""
     xp = _xp(x)
     sq = xp.sum(x * x, axis=axis)
@@ -173,7 +176,7 @@ def _safe_norm(x: Array, axis: int = -1) -> tuple[Array, Array, Array]:
     return sq, n, pos
 
 
-def _axis_matrix(axis: int, theta: Array) -> Array:
+def _axis_matrix(axis: int, theta: _Array) -> _Array:
     """Elementary rotation about coordinate axis ``axis`` by ``theta`` rad, (..., 3, 3)."""
     xp = _xp(theta)
     c, s = xp.cos(theta), xp.sin(theta)
@@ -187,7 +190,7 @@ def _axis_matrix(axis: int, theta: Array) -> Array:
     return xp.stack([xp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
-def _axis_quat(axis: int, theta: Array) -> Array:
+def _axis_quat(axis: int, theta: _Array) -> _Array:
     """Quaternion (wxyz) of the rotation about coordinate axis ``axis`` by ``theta`` rad."""
     half = 0.5 * theta
     z = jnp.zeros_like(theta)
@@ -196,7 +199,7 @@ def _axis_quat(axis: int, theta: Array) -> Array:
     return jnp.stack(comps, axis=-1)
 
 
-def _qmul(q1: Array, q2: Array) -> Array:
+def _qmul(q1: _Array, q2: _Array) -> _Array:
     w1, x1, y1, z1 = jnp.moveaxis(q1, -1, 0)
     w2, x2, y2, z2 = jnp.moveaxis(q2, -1, 0)
     return jnp.stack(
@@ -210,7 +213,7 @@ def _qmul(q1: Array, q2: Array) -> Array:
     )
 
 
-def _q2m(q: Array) -> Array:
+def _q2m(q: _Array) -> _Array:
     xp = _xp(q)
     sq, n, pos = _safe_norm(q)
     q = q / xp.where(pos, n, 1.0)[..., None]
@@ -226,7 +229,7 @@ def _q2m(q: Array) -> Array:
     return xp.stack([xp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
-def _m2q(R: Array) -> Array:
+def _m2q(R: _Array) -> _Array:
     xp = _xp(R)
     # Shepperd (1978): of the four algebraically equivalent formulas, use the one built
     # on the largest of 4w^2, 4x^2, 4y^2, 4z^2 (their sum is 4, so the largest is >= 1
@@ -250,13 +253,13 @@ def _m2q(R: Array) -> Array:
     return _canonical(t)
 
 
-def _canonical(q: Array) -> Array:
+def _canonical(q: _Array) -> _Array:
     """Sign choice q_w >= 0 (q and -q are the same rotation)."""
     xp = _xp(q)
     return xp.where(q[..., :1] < 0, -q, q)
 
 
-def _exp(v: Array) -> Array:
+def _exp(v: _Array) -> _Array:
     xp = _xp(v)
     theta2, theta, pos = _safe_norm(v)
     small = theta2 < _SMALL_SQ
@@ -269,7 +272,7 @@ def _exp(v: Array) -> Array:
     return xp.concatenate([w[..., None], k[..., None] * v], axis=-1)
 
 
-def _log(q: Array) -> Array:
+def _log(q: _Array) -> _Array:
     xp = _xp(q)
     q = _canonical(q)
     w, qv = q[..., 0], q[..., 1:]
@@ -288,12 +291,12 @@ def _log(q: Array) -> Array:
     return k[..., None] * qv
 
 
-def _euler_to_rad(angles: Array, degrees: bool) -> Array:
+def _euler_to_rad(angles: _Array, degrees: bool) -> _Array:
     xp = _xp(angles)
     return xp.deg2rad(angles) if degrees else angles
 
 
-def _m2e(R: Array, axes: tuple[int, int, int]) -> Array:
+def _m2e(R: _Array, axes: tuple[int, int, int]) -> _Array:
     xp = _xp(R)
     i, j, k = axes
     # parity: +1 for the cyclic orders (XYZ, YZX, ZXY), -1 for the others.

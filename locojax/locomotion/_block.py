@@ -35,7 +35,7 @@ class Block(eqx.Module):
             return _run_host(self, u, x0)
         return self.y_mean[None, :] + simulate(self.model, self.normalise(u), x0)
 
-    def initial_state(self, u, y) -> Float[Array, " states"]:
+    def initial_state(self, u, y) -> Float[Array, " states"] | Float[np.ndarray, " states"]:
         """x0 fitted to recorded ``u``, ``y`` (eq. 16); in numpy for concrete arrays."""
         if not _traced(self, u, y):
             u = (np.asarray(u, np.float64) - np.asarray(self.u_mean)[None, :]) / np.asarray(self.u_scale)[None, :]

@@ -137,7 +137,7 @@ class GaitModel(eqx.Module):
         v = xp.maximum(speed, 1e-3)
         return self.frequency_ref * (v / self.speed_ref) ** self.exponent
 
-    def generate_phase(self, speed: Float[Array, " time"], fps: float) -> Float[Array, " time"]:
+    def generate_phase(self, speed: Float[ArrayLike, " time"], fps: float) -> Float[Array, " time"] | Float[np.ndarray, " time"]:
         """phi_t = phase0 + sum_{s<t} 2 pi f(v_s) / fps (the oscillator's closed form)."""
         xp = _xp(speed, self.phase0)
         inc = 2 * math.pi * self.stride_frequency(speed) / fps
@@ -147,11 +147,11 @@ class GaitModel(eqx.Module):
         """[1, dv, z, dv z] per frame, dv = v / v_ref - 1, z the harmonic states."""
         return _regressors(phase, speed, self.speed_ref, self.harmonics)
 
-    def generate_zigzag(self, phase, speed) -> Float[Array, "time 3"]:
+    def generate_zigzag(self, phase, speed) -> Float[Array, "time 3"] | Float[np.ndarray, "time 3"]:
         """The zig-zag (forward, left, up; m) the model adds to an artificial path."""
         return self.regressors(phase, speed) @ self.zigzag.T
 
-    def phase_from_zigzag(self, zigzag: Float[Array, "time 3"], fps: float) -> Float[Array, " time"]:
+    def phase_from_zigzag(self, zigzag: Float[ArrayLike, "time 3"], fps: float) -> Float[Array, " time"] | Float[np.ndarray, " time"]:
         """The stride phase estimated from a recorded zig-zag (heading frame), see above."""
         xp = _xp(zigzag, self.surge_offset)
         step = xp.unwrap(gait_phase(zigzag[:, 0], fps, band=STEP_BAND_HZ))

@@ -662,7 +662,7 @@ def path_to_heading_frame(
     path: Float[ArrayLike, "time 3"],
     fps: float,
     heading: Float[ArrayLike, " time"] | None = None,
-) -> Float[Array, "time 3"]:
+) -> Float[Array, "time 3"] | Float[np.ndarray, "time 3"]:
     """Pelvis velocity (m/s) in the heading frame: columns (forward, left, up).
 
     ``v_t`` is the central-difference velocity of ``path`` times ``fps``; with
@@ -690,7 +690,7 @@ STRIDE_BAND_HZ = (0.4, 1.6)
 
 def gait_phase(
     lateral: Float[ArrayLike, " time"], fps: float, band: tuple[float, float] = STRIDE_BAND_HZ
-) -> Float[Array, " time"]:
+) -> Float[Array, " time"] | Float[np.ndarray, " time"]:
     """Stride phase (radians) from the pelvis's lateral sway, via the analytic signal.
 
     The pelvis sways once per stride toward the stance foot, so the phase of the sway is
@@ -711,7 +711,7 @@ def gait_phase(
     return xp.angle(z)
 
 
-def phase_features(phase: Float[ArrayLike, " time"], harmonics: int) -> Float[Array, "time features"]:
+def phase_features(phase: Float[ArrayLike, " time"], harmonics: int) -> Float[Array, "time features"] | Float[np.ndarray, "time features"]:
     """[cos k phi, sin k phi] for k = 1..harmonics: inputs from which a linear model can
     build any periodic joint-angle pattern up to that harmonic of the stride. NumPy in,
     NumPy out."""
