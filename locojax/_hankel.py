@@ -59,29 +59,15 @@ def pad_rows(x, rows: int):
     return np.concatenate([x, np.zeros((extra, x.shape[1]), x.dtype)], axis=0)
 
 
-_CALLBACK_FLOPS = 3e7  # below this a numpy callback's fixed cost outweighs its faster BLAS
-
-
-def _numpy_block_products(Z, lags):
-    Z = np.asarray(Z)
-    T = Z.shape[0]
-    return np.stack([Z[: T - k].T @ Z[k:] for k in range(lags)])
-
-
 def _block_products(Z: Float[Array, "rows width"], lags: int = 3) -> Float[Array, "lags width width"]:
     """[Z^T Z, Z[:-1]^T Z[1:], ...] for lags 0 .. ``lags - 1``: the O(T) work of the Gram.
 
-    On the CPU backend large products go to numpy's BLAS through ``jax.pure_callback``:
-    XLA's CPU float64 matrix product is 2-4x slower than OpenBLAS here (measured), and
-    this is the step that scales with the record length. The callback itself costs about
-    1 ms (measured), so products under ~3e7 flops stay XLA dots, as on other backends.
-    (Not differentiable; identification need not be.)
+    XLA dots on every backend. (A ``jax.pure_callback`` to numpy's BLAS, faster for long
+    records on the CPU, deadlocks there at random: the callback receives its operand
+    ``device_put`` to the CPU device and waits for that buffer while the computation
+    that would complete it waits for the callback. Concrete data take the host path,
+    :func:`hankel_gram_host`, which uses numpy's BLAS directly.)
     """
-    width = Z.shape[1]
-    if jax.default_backend() == "cpu" and lags * Z.shape[0] * width * width > _CALLBACK_FLOPS:
-        shape = jax.ShapeDtypeStruct((lags, width, width), Z.dtype)
-        fn = lambda z: _numpy_block_products(z, lags)
-        return jax.pure_callback(fn, shape, Z, vmap_method="sequential")
     T = Z.shape[0]
     return jnp.stack([jnp.dot(Z[: T - k].T, Z[k:], precision=_HIGHEST) for k in range(lags)])
 

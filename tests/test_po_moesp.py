@@ -376,6 +376,17 @@ def test_jit_with_dependent_rows_matches_the_host_path():
     assert np.abs(mk[1] - mk[2]).max() / np.abs(mk[2]).max() < 1e-8
 
 
+def test_traced_gram_of_a_long_record_has_no_host_callback():
+    """The traced Gram of a long record (20,000 samples, 15 channels, horizon 10: the
+    size at which its products are largest) compiles without Python host callbacks: a
+    callback that receives its operand device_put to the CPU can deadlock against the
+    computation that waits for it."""
+    w = jnp.zeros((_hankel.bucket_length(20_000), 15))
+    f = jax.jit(_hankel.hankel_gram_padded, static_argnums=2)
+    text = f.lower(w, jnp.asarray(20_000, jnp.int32), 10).as_text()
+    assert "callback" not in text.lower()
+
+
 def test_lengths_in_one_bucket_share_one_trace():
     """The JAX Gram kernel (traced path): records of different lengths in one bucket reuse
     one trace and stay exact."""
