@@ -14,6 +14,9 @@ set to the number of pinned cores, and on one core XLA's Eigen pool is switched 
 (``--xla_cpu_multi_thread_eigen=false``). Repeats are interleaved: each round calls
 every method once, so a burst of load on a shared machine hits all of them.
 
+locojax runs twice: ``po_moesp`` on the numpy arrays (concrete data: numpy/LAPACK on the
+host) and ``jax.jit(po_moesp)`` (traced data: the JAX kernels, XLA dots for the Gram).
+
 SLICOT is called through ctrlsys (a C port of SLICOT): IB01AD (MOESP, Cholesky of the
 correlation matrix, one batch) then IB01BD with JOB='A', JOBCK='N': A, C by MOESP and
 B, D by the combined method, no noise covariances and no Kalman gain (no Riccati
@@ -92,6 +95,16 @@ def run_locojax(u, y):
     return m.A, m.B, m.C, m.D
 
 
+_JITTED = jax.jit(lambda u, y: locojax.po_moesp(u, y, order=N_STATES, horizon=HORIZON).model)
+
+
+def run_locojax_jit(u, y):
+    # The traced path (JAX kernels inside the caller's program); the host-to-device copy
+    # of u, y is part of the timed call, as the host path's reading of them is.
+    m = jax.block_until_ready(_JITTED(u, y))
+    return m.A, m.B, m.C, m.D
+
+
 def run_slicot(u, y):
     import ctrlsys
 
@@ -158,6 +171,7 @@ def run_control_era(u, y):
 # Largest N at which each peer is run (slower ones are skipped above it, with a note).
 PEERS = [
     ("locojax", run_locojax, None),
+    ("locojax, under jax.jit", run_locojax_jit, None),
     ("SLICOT (ctrlsys)", run_slicot, None),
     ("nfoursid", run_nfoursid, 2_000),  # forms N x N projections: >4 GB, minutes at N=20,000
     ("SIPPY MOESP", run_sippy, 20_000),
@@ -182,6 +196,8 @@ def main():
             PACKAGES,
             [
                 f"jax backend {jax.default_backend()}, x64 {jax.config.jax_enable_x64}",
+                "locojax: po_moesp(u, y, order=8, horizon=10) on numpy arrays (host numpy/LAPACK path) "
+                "and jax.jit of the same call (traced path, XLA kernels)",
                 "SLICOT (ctrlsys, a C port of SLICOT): ib01ad('M','C','N','O','N','N', nobr=10, tol=-1) "
                 "then ib01bd('C','A','N', ...): A, B, C, D only (no covariances, no Kalman gain)",
                 "SIPPY: system_identification(..., 'MOESP', SS_f=10, SS_fixed_order=8, SS_D_required=True); "
@@ -214,9 +230,9 @@ def main():
         times = _bench.interleaved(fns, repeats, {n: min(3, repeats) for n in fns if n.startswith(SLOW)})
         med = {n: _bench.median(t) for n, t in times.items()}
         slicot_time = med.get("SLICOT (ctrlsys)")
-        if "locojax" in med:
-            first = float(notes["locojax"].split()[2])
-            notes["locojax"] = f"compile ~{max(first - med['locojax'], 0.0):.2f} s (first call {first:.2f} s)"
+        for name in [n for n in med if n.startswith("locojax")]:
+            first = float(notes[name].split()[2])
+            notes[name] = f"compile ~{max(first - med[name], 0.0):.2f} s (first call {first:.2f} s)"
         for name, _, _ in PEERS:
             t = med.get(name)
             v = validation_vaf(outs[name], uv, yv) if name in outs else None

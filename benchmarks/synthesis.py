@@ -1,20 +1,26 @@
 """Synthesis throughput of the full body, in character-frames per second.
 
 locojax: ``synthesize_batch(model, paths, dtype=float32)`` with the pretrained model: one
-jitted, vmapped call that runs the oscillator (zig-zag), the heading from the path
-tangent, the stride-phase features (an FFT over each whole path), PS, the five chains as
-one cascade (``chain_cascade``) and every joint's exp-map -> Euler angles, for batches of
-B paths of 10 s (1200 frames at 120 Hz); batches above ``--chunk`` use its ``chunk``
-argument to stay within memory.
+jitted, vmapped call that runs the heading from the path tangent, the gait generator
+(speed from the path, cadence law f(v) = f_ref (v / v_ref)^b, stride phase integrated
+from it, the harmonic zig-zag W [1, dv, z, dv z]), the path features [z, v z, v,
+clipped lateral acceleration], PS, the five chains as one cascade (``chain_cascade``)
+and every joint's exp-map -> Euler angles, for batches of B paths of 10 s (1200 frames
+at 120 Hz); batches above ``--chunk`` use its ``chunk`` argument to stay within memory.
+It is timed with the foot-plant clean-up off (``cleanup=False``, the maths the peer
+implements) and, in a locojax-only column, on (the default).
 
 Peer: the same maths in numpy, vectorised over the batch and over time wherever there is
-no recursion: the heading (central differences, hold, unwrap), the stride-phase FFT, the
-phase features, every input product and output map, and all the rotation conversions
-(Rodrigues, yaw, matrix -> Euler) run on whole (batch, time, ...) arrays; only the state
-recursions (oscillator, PS, the chain cascade: x_{t+1} = A x_t + B w_t) loop over time,
-each step one matrix product for the whole batch. It runs in the same dtype as locojax
-(float32) and in the same chunks. Before timing, it is checked against
-``synthesize_batch`` in float64 on a few paths (max deviation printed).
+no recursion: the heading (central differences, hold, unwrap), speed and turn rate, the
+stride phase (a cumulative sum of the cadence law's increments), the harmonics, the
+zig-zag and the path features, every input product and output map, and all the
+rotation conversions (Rodrigues, yaw, matrix -> Euler) run on whole (batch, time, ...)
+arrays; only the two state recursions (PS and the chain cascade: x_{t+1} = A x_t + B w_t)
+loop over time, each step one matrix product for the whole batch. The cascade's
+matrices come from locojax's ``chain_cascade`` (built once per model, not timed). It
+runs in the same dtype as locojax (float32) and in the same chunks. Before timing, it is
+checked against ``synthesize_batch(..., cleanup=False)`` in float64 on a few paths (max
+deviation printed).
 
 Threads: the process is pinned with ``os.sched_setaffinity`` to ``--cores`` (default CPU
 0) before numpy and jax start, OpenBLAS gets one thread per pinned core, and on one core
@@ -49,7 +55,7 @@ import numpy as np  # noqa: E402
 import locojax  # noqa: E402
 from locojax import simulate  # noqa: E402
 from locojax.locomotion import chain_cascade, euler_orders, load_pretrained, path_from_spec, synthesize_batch  # noqa: E402
-from locojax.locomotion._paths import STRIDE_BAND_HZ  # noqa: E402
+from locojax.locomotion._features import MAX_LATERAL_ACCELERATION  # noqa: E402
 
 AXIS = {"X": 0, "Y": 1, "Z": 2}
 
@@ -76,22 +82,30 @@ def make_paths(model, n: int, frames: int) -> np.ndarray:
 
 
 def numpy_model(model, dtype) -> dict:
-    """The model's matrices as numpy arrays of ``dtype`` (call with x64 enabled)."""
+    """The model's matrices as numpy arrays of ``dtype`` (call with x64 enabled).
+
+    Implements the gait generator of ``_gait.py`` (cadence law, stride phase integrated
+    from speed, harmonic zig-zag), the heading-frame path features of ``_features.py``
+    and PS -> the chain cascade; the foot-plant clean-up is locojax's only."""
     pre = model.preset
-    if not hasattr(model, "oscillation") or pre.pelvis_frame != "heading":
+    if pre.pelvis_frame != "heading" or not hasattr(model, "gait"):
         raise SystemExit(
-            "the numpy peer implements models with an identified oscillation block and the heading preset; "
-            f"this model (preset {pre.name!r}) synthesises its stride phase with a gait model the peer does not implement"
+            f"the numpy peer implements heading-frame models with a gait generator; this model (preset {pre.name!r}) is not one"
         )
-    width = 3 + 2 * pre.harmonics  # chain input: [PS exp-map (3); phase features (2H)]
+    width = 3 + pre.n_features  # chain input: [PS exp-map (3); path features]
     cas = chain_cascade(model.chains, model.neck_columns, pre, width)
     f = lambda a: np.asarray(a, dtype)  # noqa: E731
-    osc, ps = model.oscillation, model.ps
+    g, ps = model.gait, model.ps
     return {
-        "osc": (f(osc.model.A), f(osc.model.C), f(osc.y_mean), f(osc.x0)),
+        "gait": {
+            "f_ref": f(g.frequency_ref), "b": f(g.exponent), "v_ref": f(g.speed_ref), "phase0": f(g.phase0),
+            "W": f(g.zigzag), "harmonics": g.harmonics,
+        },
         "ps": (f(ps.model.A), f(ps.model.B), f(ps.model.C), f(ps.model.D), f(ps.u_mean), f(ps.u_scale), f(ps.y_mean), f(ps.x0)),
         "cascade": (f(cas.A), f(cas.B), f(cas.C), f(cas.D), np.concatenate([f(b.x0) for b in model.chains])),
         "harmonics": pre.harmonics,
+        "speed_inputs": pre.speed_inputs,
+        "max_lateral": MAX_LATERAL_ACCELERATION,
         "fps": model.fps,
         "orders": euler_orders(model),
         "split": np.cumsum([0] + [b.model.noutputs // 3 for b in model.chains]),
@@ -139,14 +153,25 @@ def np_heading(main: np.ndarray, min_step: float = 1e-4) -> np.ndarray:
     return np.unwrap(held, axis=1).astype(main.dtype)
 
 
-def np_gait_phase(lateral: np.ndarray, fps: float) -> np.ndarray:
-    """Stride phase (B, T): band-passed analytic signal of the mirror-padded sway (one FFT each)."""
-    x = lateral - lateral.mean(axis=1, keepdims=True)
-    T = x.shape[1]
-    padded = np.concatenate([x[:, ::-1], x, x[:, ::-1]], axis=1)
-    f = np.fft.fftfreq(3 * T, d=1.0 / fps)
-    gain = np.where((f > STRIDE_BAND_HZ[0]) & (f < STRIDE_BAND_HZ[1]), 2.0, 0.0)
-    return np.angle(np.fft.ifft(np.fft.fft(padded, axis=1) * gain, axis=1)[:, T : 2 * T]).astype(lateral.dtype)
+def np_harmonics(phase: np.ndarray, harmonics: int) -> np.ndarray:
+    """[cos k phi, sin k phi], k = 1..harmonics, interleaved per k: (B, T, 2H)."""
+    arg = phase[..., None] * np.arange(1, harmonics + 1, dtype=phase.dtype)
+    return np.stack([np.cos(arg), np.sin(arg)], axis=-1).reshape(*phase.shape, 2 * harmonics)
+
+
+def np_gait(G: dict, speed: np.ndarray, fps: float):
+    """Stride phase and heading-frame zig-zag (forward, left, up) of the gait generator.
+
+    phi_t = phi_0 + sum_{s<t} 2 pi f(v_s) / fps with f(v) = f_ref (v / v_ref)^b (a
+    cumulative sum over time), zig-zag W [1, dv, z, dv z] with dv = v / v_ref - 1."""
+    dt = speed.dtype
+    freq = G["f_ref"] * (np.maximum(speed, dt.type(1e-3)) / G["v_ref"]) ** G["b"]
+    inc = dt.type(2 * np.pi) * freq / dt.type(fps)
+    phase = G["phase0"] + np.concatenate([np.zeros_like(inc[:, :1]), np.cumsum(inc[:, :-1], axis=1)], axis=1)
+    z = np_harmonics(phase, G["harmonics"])
+    dv = (speed / G["v_ref"] - 1.0)[..., None]
+    reg = np.concatenate([np.ones_like(dv), dv, z, dv * z], axis=-1)
+    return phase, reg @ G["W"].T
 
 
 def np_rollout(A, BW, x0):
@@ -162,21 +187,24 @@ def np_rollout(A, BW, x0):
 
 
 def numpy_batch(M: dict, mains: np.ndarray):
-    """(B, T, 3) paths -> (full paths, pelvis Euler (B, T, 3), five chain Euler (B, T, joints, 3))."""
+    """(B, T, 3) paths -> (full paths, pelvis Euler (B, T, 3), five chain Euler (B, T, joints, 3)),
+    as ``synthesize_batch(..., cleanup=False)``."""
     dt = M["dtype"]
     mains = np.asarray(mains, dt)
     Bn, T, _ = mains.shape
+    fps = M["fps"]
     psi = np_heading(mains)
-    oA, oC, oy, oz = M["osc"]
-    Z = np_rollout(oA, np.zeros((1, T, oA.shape[0]), dt), oz)[0]  # one zig-zag, shared by every path
-    zig = oy + Z @ oC.T  # heading frame: forward, left, up
+    speed = np.linalg.norm(np.gradient(mains[..., [0, 2]], axis=1), axis=-1) * dt(fps)
+    turn = np.gradient(psi, axis=1) * dt(fps)
+    phase, zig = np_gait(M["gait"], speed, fps)
     s, c = np.sin(psi), np.cos(psi)
-    off = np.stack([zig[:, 0] * s + zig[:, 1] * c, np.broadcast_to(zig[:, 2], psi.shape), zig[:, 0] * c - zig[:, 1] * s], -1)
+    off = np.stack([zig[..., 0] * s + zig[..., 1] * c, zig[..., 2], zig[..., 0] * c - zig[..., 1] * s], -1)
     full = mains + off
-    lateral = off[..., 0] * c - off[..., 2] * s
-    phase = np_gait_phase(lateral, M["fps"])
-    arg = phase[..., None] * np.arange(1, M["harmonics"] + 1, dtype=dt)
-    feats = np.stack([np.cos(arg), np.sin(arg)], axis=-1).reshape(Bn, T, -1)  # [cos k, sin k]
+    feats = np_harmonics(phase, M["harmonics"])  # path features: [z, v z, v, lateral acceleration]
+    if M["speed_inputs"]:
+        v = speed[..., None]
+        lateral = np.clip(speed * turn, -M["max_lateral"], M["max_lateral"])[..., None]
+        feats = np.concatenate([feats, v * feats, v, lateral], axis=-1)
     pA, pB, pC, pD, um, us, py, px0 = M["ps"]
     un = (feats - um) / us
     Xp = np_rollout(pA, un @ pB.T, px0)
@@ -220,36 +248,65 @@ def angle_diff(a, b):
 
 
 def time_batch(model, M32, paths, chunk, repeats, budget_s):
-    """locojax and numpy on the same ``paths``, warm runs interleaved.
+    """locojax (clean-up off and on) and numpy on the same ``paths``, warm runs interleaved.
 
-    Returns (locojax first call s, locojax warm times, numpy first call s, numpy warm times).
+    Returns name -> (first call s, warm times) for "locojax", "numpy" and "locojax+cleanup".
     """
     p = jnp.asarray(paths, jnp.float32)
     p_np = np.asarray(paths, np.float32)
-    t0 = time.perf_counter()
-    jax.block_until_ready(synthesize_batch(model, p, dtype=jnp.float32, chunk=chunk))
-    lj_first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    numpy_synthesize(M32, p_np, chunk)
-    np_first = time.perf_counter() - t0
-    lj, nps = [], []
+    fns = {
+        "locojax": lambda: jax.block_until_ready(synthesize_batch(model, p, dtype=jnp.float32, chunk=chunk, cleanup=False)),
+        "numpy": lambda: numpy_synthesize(M32, p_np, chunk),
+        "locojax+cleanup": lambda: jax.block_until_ready(synthesize_batch(model, p, dtype=jnp.float32, chunk=chunk, cleanup=True)),
+    }
+    first, warm = {}, {name: [] for name in fns}
+    for name, fn in fns.items():
+        t0 = time.perf_counter()
+        fn()
+        first[name] = time.perf_counter() - t0
     start = time.perf_counter()
-    while len(lj) < repeats and (len(lj) < 2 or time.perf_counter() - start < budget_s):
-        t0 = time.perf_counter()
-        out = synthesize_batch(model, p, dtype=jnp.float32, chunk=chunk)
-        jax.block_until_ready(out)
-        lj.append(time.perf_counter() - t0)
-        del out
-        t0 = time.perf_counter()
-        out = numpy_synthesize(M32, p_np, chunk)
-        nps.append(time.perf_counter() - t0)
-        del out
-    return lj_first, lj, np_first, nps
+    while len(warm["locojax"]) < repeats and (len(warm["locojax"]) < 2 or time.perf_counter() - start < budget_s):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            out = fn()
+            warm[name].append(time.perf_counter() - t0)
+            del out
+    return {name: (first[name], warm[name]) for name in fns}
+
+
+def check_peer(frames: int, n_paths: int):
+    """numpy peer against ``synthesize_batch(..., cleanup=False)`` in float64 on 4 of
+    ``n_paths`` paths; prints the largest differences (and float32's against float64),
+    stops if float64 disagrees beyond 1e-6. Returns (all paths, the numpy matrices in float32)."""
+    with jax.enable_x64(True):
+        model64 = load_pretrained()
+        paths = make_paths(model64, max(n_paths, 4), frames)
+        check = paths[np.linspace(0, paths.shape[0] - 1, 4).round().astype(int)]
+        ref = jax.tree_util.tree_map(np.asarray, synthesize_batch(model64, check, dtype=jnp.float64, cleanup=False))
+        M64 = numpy_model(model64, np.float64)
+        M32 = numpy_model(model64, np.float32)
+    full, pelvis, chains = numpy_batch(M64, check)
+    dev = {
+        "path m": np.abs(full - ref[0]).max(),
+        "pelvis deg": angle_diff(pelvis, ref[1]).max(),
+        "chains deg": max(angle_diff(c, r).max() for c, r in zip(chains, ref[2])),
+    }
+    print(f"\n# numpy vs synthesize_batch(cleanup=False) (float64, {check.shape[0]} paths of {frames} frames), "
+          "max |difference|: " + ", ".join(f"{k} {v:.2e}" for k, v in dev.items()))
+    if max(dev.values()) > 1e-6:
+        raise SystemExit("numpy peer and synthesize_batch disagree: the comparison would not be honest")
+    model = load_pretrained()  # x64 off: float32 end to end
+    _, _, chains32 = numpy_batch(M32, check.astype(np.float32))
+    out32 = jax.tree_util.tree_map(np.asarray, synthesize_batch(model, check, dtype=jnp.float32, cleanup=False))
+    print("# float32 vs the float64 reference, chains max |difference| deg: "
+          f"locojax {max(angle_diff(a, r).max() for a, r in zip(out32[2], ref[2])):.2e}, "
+          f"numpy {max(angle_diff(a, r).max() for a, r in zip(chains32, ref[2])):.2e}")
+    return paths, M32
 
 
 def time_bare_rollout(model, batch, frames, repeats):
     """The 5-chain cascade alone (locojax.simulate), vmapped over ``batch`` inputs."""
-    cas = chain_cascade(model.chains, model.neck_columns, model.preset, 3 + 2 * model.preset.harmonics)
+    cas = chain_cascade(model.chains, model.neck_columns, model.preset, 3 + model.preset.n_features)
     cas = jax.tree_util.tree_map(lambda a: a.astype(jnp.float32) if eqx.is_inexact_array(a) else a, cas)
     w = jnp.asarray(np.random.default_rng(0).standard_normal((batch, frames, cas.ninputs)), jnp.float32)
     x0 = jnp.zeros(cas.nstates, jnp.float32)
@@ -280,50 +337,30 @@ def main(argv=None):
             "Full-body synthesis throughput: locojax synthesize_batch beside vectorised numpy, float32",
             ["jax", "jaxlib", "equinox", "numpy"],
             [f"locojax {locojax.__version__}, jax devices {jax.devices()}",
-             "numpy peer: batch- and time-vectorised except the three state recursions; same dtype, chunks and core(s)"],
+             "numpy peer: batch- and time-vectorised except the two state recursions (PS, chain cascade); same dtype, chunks and core(s); "
+             "locojax timed with cleanup=False (the peer's maths) and cleanup=True (foot-plant clean-up, locojax only)"],
         )
     )
 
-    # -- correctness: numpy == synthesize_batch in float64 on a few paths
-    with jax.enable_x64(True):
-        model64 = load_pretrained()
-        paths = make_paths(model64, max(max(args.batches), 4), args.frames)
-        check = paths[np.linspace(0, paths.shape[0] - 1, 4).round().astype(int)]
-        ref = jax.tree_util.tree_map(np.asarray, synthesize_batch(model64, check, dtype=jnp.float64))
-        M64 = numpy_model(model64, np.float64)
-        M32 = numpy_model(model64, np.float32)
-    full, pelvis, chains = numpy_batch(M64, check)
-    dev = {
-        "path m": np.abs(full - ref[0]).max(),
-        "pelvis deg": angle_diff(pelvis, ref[1]).max(),
-        "chains deg": max(angle_diff(c, r).max() for c, r in zip(chains, ref[2])),
-    }
-    print(f"\n# numpy vs synthesize_batch (float64, {check.shape[0]} paths of {args.frames} frames), max |difference|: "
-          + ", ".join(f"{k} {v:.2e}" for k, v in dev.items()))
-    if max(dev.values()) > 1e-6:
-        raise SystemExit("numpy peer and synthesize_batch disagree: the comparison would not be honest")
-
+    paths, M32 = check_peer(args.frames, max(args.batches))
     model = load_pretrained()  # x64 off: float32 end to end
-    _, _, chains32 = numpy_batch(M32, check.astype(np.float32))
-    out32 = jax.tree_util.tree_map(np.asarray, synthesize_batch(model, check, dtype=jnp.float32))
-    print("# float32 vs the float64 reference, chains max |difference| deg: "
-          f"locojax {max(angle_diff(a, r).max() for a, r in zip(out32[2], ref[2])):.2e}, "
-          f"numpy {max(angle_diff(a, r).max() for a, r in zip(chains32, ref[2])):.2e}")
 
     print(f"\n## Full-body synthesis, {args.frames} frames per path (char-frames/s; warm medians, interleaved)\n")
-    print("| batch | chunk | locojax compile s | locojax first s | locojax warm s (runs) | locojax char-frames/s | "
-          "numpy warm s (runs) | numpy char-frames/s | locojax / numpy | peak RSS GiB |")
+    print("| batch | chunk | locojax compile s | locojax warm s (runs) | locojax char-frames/s | "
+          "numpy warm s (runs) | numpy char-frames/s | locojax / numpy | locojax + clean-up char-frames/s (compile s) | peak RSS GiB |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     n_all = paths.shape[0]
     for B in args.batches:
         sel = paths[np.linspace(0, n_all - 1, B).round().astype(int)]  # spread of arc angles
         chunk = args.chunk if B > args.chunk else None
-        lj_first, lj, np_first, nps = time_batch(model, M32, sel, chunk, args.repeats, args.budget)
-        lm, nm = statistics.median(lj), statistics.median(nps)
-        lr, nr = B * args.frames / lm, B * args.frames / nm
+        res = time_batch(model, M32, sel, chunk, args.repeats, args.budget)
+        med = {k: statistics.median(w) for k, (_, w) in res.items()}
+        rate = {k: B * args.frames / m for k, m in med.items()}
+        comp = {k: max(res[k][0] - med[k], 0.0) for k in res}
         print(
-            f"| {B} | {chunk or '-'} | {max(lj_first - lm, 0.0):.1f} | {lj_first:.3g} | {lm:.4g} ({len(lj)}) | {lr:.3g} | "
-            f"{nm:.4g} ({len(nps)}) | {nr:.3g} | {lr / nr:.2f}x | {rss_gib():.2f} |",
+            f"| {B} | {chunk or '-'} | {comp['locojax']:.1f} | {med['locojax']:.4g} ({len(res['locojax'][1])}) | "
+            f"{rate['locojax']:.3g} | {med['numpy']:.4g} ({len(res['numpy'][1])}) | {rate['numpy']:.3g} | "
+            f"{rate['locojax'] / rate['numpy']:.2f}x | {rate['locojax+cleanup']:.3g} ({comp['locojax+cleanup']:.1f}) | {rss_gib():.2f} |",
             flush=True,
         )
     first, warm = time_bare_rollout(model, 64, args.frames, args.repeats)
