@@ -1,0 +1,148 @@
+"""Lean into turns: the static lateral tilt of subject 16 and of the model, and a correction.
+
+The lean into a turn (`gait_statistics`, root -> lower neck tilt toward the turn centre)
+adds to whatever lateral tilt the walker holds when walking straight. For each
+subject-16 recording this prints the mean tilt (deg, positive toward the walker's left)
+over frames turning slower than 0.1 rad/s ("straight"), over frames turning left and
+right faster than 0.3 rad/s, and the lean into each turn with and without that
+straight-walk tilt taken off. Then the same for a model (``--model``, default the
+pretrained one) on a 1.2 m/s line and on the S-curve of ``benchmarks/gait.py``, as
+shipped and with its straight-walk tilt removed: the trunk's constant output (the mean
+exp-map of its first joint, lowerback) turned about the joint's z axis by the angle
+that makes the model's straight walk upright (the other joints and every dynamic
+response untouched). ``--save PATH`` writes that corrected model, for
+``python benchmarks/gait.py --model PATH``.
+
+    python benchmarks/lean.py [--model PATH] [--data DIR] [--save PATH] [--loo 16_17 16_26 16_30] [--cores 0]
+
+``--loo TRIAL ...`` holds each named subject-16 trial out in turn: identify on the other
+fourteen (default preset), correct the model's straight-walk tilt the same way, and
+print, as identified and corrected, the held-out mean and trunk VAF (`evaluate`), the
+lean of the model walking the held-out trial's main path beside the recording's, and
+the S-curve's lean into each turn.
+
+The data used in this project was obtained from mocap.cs.cmu.edu. The database was
+created with funding from NSF EIA-0196217.
+"""
+
+import os
+
+import _bench
+
+CORES = _bench.pin(_bench.cores_arg())
+if len(CORES) == 1:
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
+
+import argparse  # noqa: E402
+import pathlib  # noqa: E402
+
+import equinox as eqx  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from locojax import io  # noqa: E402
+from locojax._datasets import cmu_data_dir  # noqa: E402
+from locojax.locomotion import LocomotionModel, load_pretrained, path_from_spec, synthesize  # noqa: E402
+from locojax.locomotion import _metrics  # noqa: E402
+
+S_CURVE = "line 2; arc 2 120; line 2; arc 2 -120; line 2"
+STRAIGHT_RATE = 0.1  # rad/s
+
+
+def tilts(motion):
+    """Mean lateral tilt (deg, + toward the left) straight, turning left, turning right,
+    as `gait_statistics` measures the lean (frame counts of the turns too)."""
+    pos = _metrics._positions_m(motion)
+    fps = 1.0 / float(motion.frame_time)
+    names = tuple(motion.skeleton.names)
+    neck = next(names.index(k) for k in _metrics.NECK_NAMES if k in names)
+    root = pos[:, 0]
+    _, direction, _ = _metrics._walk_frame(root[:, [0, 2]], None, fps)
+    rate = np.gradient(np.unwrap(np.arctan2(direction[:, 0], direction[:, 1]))) * fps
+    toward_left = np.stack([direction[:, 1], -direction[:, 0]], 1)
+    up = pos[:, neck, [0, 2]] - root[:, [0, 2]]
+    tilt = np.degrees(np.arctan(np.sum(up * toward_left, axis=1) / (pos[:, neck, 1] - root[:, 1])))
+    masks = (np.abs(rate) < STRAIGHT_RATE, rate > _metrics.TURN_RATE, rate < -_metrics.TURN_RATE)
+    mean = [float(tilt[m].mean()) if m.sum() > 10 else float("nan") for m in masks]
+    return mean, int(masks[1].sum()), int(masks[2].sum())
+
+
+def upright(model, degrees):
+    """``model`` with the trunk's lowerback mean exp-map turned by ``degrees`` about its z axis."""
+    ym = model.chains[2].y_mean.at[2].add(jnp.radians(degrees))
+    return eqx.tree_at(lambda m: m.chains[2].y_mean, model, ym)
+
+
+def row(label, motion):
+    (s, l, r), nl, nr = tilts(motion)
+    f = lambda v: "-" if np.isnan(v) else f"{v:+.2f}"  # noqa: E731
+    print(f"| {label} | {f(s)} | {f(l)} ({nl}) | {f(r)} ({nr}) | {f(l)} / {f(-r)} | {f(l - s)} / {f(s - r)} |", flush=True)
+    return s, l, r
+
+
+def correct(model):
+    """(the straight-walk tilt of ``model``'s 1.2 m/s line, the model with it removed)."""
+    fps, h = model.fps, float(model.pelvis_height)
+    line = path_from_spec("line 12", speed=1.2, fps=fps, height=h)
+    s0 = tilts(synthesize(model, line, cleanup=False))[0][0]
+    gain = tilts(synthesize(upright(model, 1.0), line, cleanup=False))[0][0] - s0
+    return s0, -s0 / gain, upright(model, -s0 / gain)
+
+
+def loo(data, held_out):
+    from locojax.locomotion import evaluate, identify_locomotion
+
+    d = pathlib.Path(data) / "16"
+    motions = {a.stem: io.read_amc(a, d / "16.asf") for a in sorted(d.glob("*.amc"))}
+    print("\n| held out | model | straight tilt deg | held-out mean VAF % | trunk VAF % | lean on its main path (recorded) | S-curve lean into L / R |")
+    print("|---|---|---|---|---|---|---|")
+    for held in held_out:
+        model = identify_locomotion([m for k, m in motions.items() if k != held])
+        s0, turn, fixed = correct(model)
+        line = path_from_spec("line 12", speed=1.2, fps=model.fps, height=float(model.pelvis_height))
+        s1 = tilts(synthesize(fixed, line, cleanup=False))[0][0]
+        curve = path_from_spec(S_CURVE, speed=1.2, fps=model.fps, height=float(model.pelvis_height))
+        for label, m, s in (("as identified", model, s0), (f"lowerback {turn:+.2f} deg about z", fixed, s1)):
+            r = evaluate(m, [motions[held]])
+            syn = r["trials"][0]["synthesis"]
+            (_, l, rr), _, _ = tilts(synthesize(m, curve))
+            f = lambda v: "-" if v is None else f"{v:.2f}"  # noqa: E731
+            print(f"| {held} | {label} | {s:+.2f} | {r['mean_vaf']:.1f} | {r['chains']['S3']:.1f} | "
+                  f"{f(syn['lean_into_turns'])} ({f(syn['lean_into_turns_recorded'])}) | {l:+.2f} / {-rr:+.2f} |", flush=True)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--model", default=None, help="model file (default: the pretrained model)")
+    ap.add_argument("--data", default=None, help="CMU data directory (default: ../shared/data/cmu)")
+    ap.add_argument("--save", default=None, help="write the tilt-corrected model here")
+    ap.add_argument("--cores", default="0", help="CPU ids to pin to, comma list, or 'all' (default 0)")
+    ap.add_argument("--loo", nargs="+", default=None, metavar="TRIAL", help="held-out subject-16 trials")
+    args = ap.parse_args(argv)
+    print(_bench.header("lateral tilt and lean into turns (root -> lower neck)", ["jax", "numpy"]))
+    print("\n| walk | straight tilt deg | turning left (frames) | turning right (frames) | lean into L / R | lean into L / R, straight tilt off |")
+    print("|---|---|---|---|---|---|")
+    data = cmu_data_dir(args.data)
+    if data is not None and (pathlib.Path(data) / "16").is_dir():
+        d = pathlib.Path(data) / "16"
+        for amc in sorted(d.glob("*.amc")):
+            row(f"recorded {amc.stem}", io.read_amc(amc, d / "16.asf"))
+    model = load_pretrained() if args.model is None else LocomotionModel.load(args.model)
+    fps, h = model.fps, float(model.pelvis_height)
+    line, curve = (path_from_spec(s, speed=1.2, fps=fps, height=h) for s in ("line 12", S_CURVE))
+    s0 = tilts(synthesize(model, line, cleanup=False))[0][0]
+    # the tilt responds to a turn of the lowerback about z by -1 deg per deg (measured once here)
+    gain = tilts(synthesize(upright(model, 1.0), line, cleanup=False))[0][0] - s0
+    fixed = upright(model, -s0 / gain)
+    for label, m in (("model", model), (f"model, lowerback turned {-s0 / gain:+.2f} deg about z", fixed)):
+        row(f"{label}: line 1.2 m/s", synthesize(m, line))
+        row(f"{label}: S-curve 1.2 m/s", synthesize(m, curve))
+    if args.loo:
+        loo(data, args.loo)
+    if args.save:
+        fixed.save(args.save)
+        print(f"\n# wrote {args.save}")
+
+
+if __name__ == "__main__":
+    main()
