@@ -228,6 +228,86 @@ def _log(q: Array) -> Array:
     return k[..., None] * qv
 
 
+# atan (Cephes atanf): on |t| <= tan(pi/8), atan t = t + t z P(z), z = t^2, with a relative
+# error below 2e-7; larger ratios are reduced by atan t = pi/4 + atan((t - 1)/(t + 1)).
+_ATAN_P = (8.05374449538e-2, -1.38776856032e-1, 1.99777106478e-1, -3.33329491539e-1)
+_TAN_PI_8 = 0.41421356237309503
+
+
+def _atan2(y: Array, x: Array) -> Array:
+    """atan2(y, x) in (-pi, pi]; for float32 a polynomial, else ``jnp.arctan2``.
+
+    XLA's CPU atan2 is a scalar library call (about 30 ns an element, measured, against
+    12 for sin and 1.5 for sqrt), and batch synthesis takes three per joint and frame. The
+    float32 branch folds the octant reduction into one division, (min - max) / (min + max)
+    above tan(pi/8), and evaluates Cephes' atanf polynomial: absolute error below 3e-7 rad
+    (float32 resolution near pi is 2.4e-7). Differentiable; at (0, 0) it returns 0 with a
+    finite gradient. Other dtypes keep the library function (float64 accuracy).
+    """
+    if y.dtype != jnp.float32:
+        return jnp.arctan2(y, x)
+    ax, ay = jnp.abs(x), jnp.abs(y)
+    hi, lo = jnp.maximum(ax, ay), jnp.minimum(ax, ay)
+    big = lo > _TAN_PI_8 * hi
+    num = jnp.where(big, lo - hi, lo)
+    den = jnp.where(big, lo + hi, hi)
+    t = num / jnp.where(den > 0, den, 1.0)
+    z = t * t
+    p0, p1, p2, p3 = _ATAN_P
+    r = t + t * z * (((p0 * z + p1) * z + p2) * z + p3)
+    r = jnp.where(big, r + math.pi / 4, r)  # atan(lo / hi) in [0, pi/4]
+    r = jnp.where(ay > ax, math.pi / 2 - r, r)  # atan(|y| / |x|) in [0, pi/2]
+    r = jnp.where(x < 0, math.pi - r, r)
+    return jnp.where(y < 0, -r, r)
+
+
+def _wrap_pi(a: Array) -> Array:
+    """a in (-2 pi, 2 pi] to [-pi, pi]."""
+    two_pi = 2 * math.pi
+    return jnp.where(a > math.pi, a - two_pi, jnp.where(a < -math.pi, a + two_pi, a))
+
+
+def _q2e(q: Array, axes: tuple[int, int, int]) -> Array:
+    r"""Quaternion (wxyz, any non-zero scale) to intrinsic Euler angles (a, b, c) in rad.
+
+    Bernardes and Viollet (2022), "Quaternion to Euler angles conversion: a direct,
+    general and computationally efficient method", PLoS ONE 17(11): no rotation matrix,
+    no sin or cos, three atan2 and one sqrt. Intrinsic ``R_i(a) R_j(b) R_k(c)`` is the
+    extrinsic sequence (k, j, i) with the angles reversed. For that sequence (e1, e2, e3)
+    with permutation sign ``s``, the quaternion is permuted to
+
+        a' = w - q_e2,  b' = q_e1 + s q_e3,  c' = q_e2 + w,  d' = s q_e3 - q_e1,
+
+    whose two halves give the middle angle, 2 atan2(|(c', d')|, |(a', b')|) - pi/2, here
+    as atan2(|cd|^2 - |ab|^2, 2 |ab| |cd|) (one sqrt, cos b >= 0 by construction), and
+    the half sum and half difference of the outer angles, atan2(b', a') and atan2(d', c').
+    At gimbal lock (cos b <= 64 eps, as `matrix_to_euler`) one of the two is undefined
+    and the last angle c is set to 0, the split `matrix_to_euler` documents. Scale-free:
+    the quaternion need not be normalised.
+    """
+    i, j, k = axes
+    e1, e2, e3 = k, j, i
+    s = float((e1 - e2) * (e2 - e3) * (e3 - e1) // 2)
+    w, q1, q2, q3 = q[..., 0], q[..., 1 + e1], q[..., 1 + e2], q[..., 1 + e3]
+    a_, b_, c_, d_ = w - q2, q1 + s * q3, q2 + w, s * q3 - q1
+    ab2, cd2 = a_ * a_ + b_ * b_, c_ * c_ + d_ * d_
+    p2 = ab2 * cd2
+    pos = p2 > 0
+    # double-where: sqrt's derivative is infinite at 0 (exactly at gimbal lock)
+    prod = jnp.where(pos, jnp.sqrt(jnp.where(pos, p2, 1.0)), 0.0)
+    mid = _atan2(cd2 - ab2, 2 * prod)
+    # atan2(0, 0) has a NaN gradient: feed (0, 1) where a half angle is undefined
+    ab0, cd0 = ab2 == 0, cd2 == 0
+    half_sum = _atan2(b_, jnp.where(ab0, 1.0, a_))
+    half_diff = _atan2(d_, jnp.where(cd0, 1.0, c_))
+    total = ab2 + cd2
+    gimbal = 2 * prod <= 64 * jnp.finfo(q.dtype).eps * total
+    up = cd2 > ab2  # b = +pi/2 side: only the half difference is defined
+    first = jnp.where(gimbal, 2 * jnp.where(up, half_diff, half_sum), half_sum + half_diff)
+    last = jnp.where(gimbal, 0.0, half_sum - half_diff)
+    return jnp.stack([_wrap_pi(s * first), mid, _wrap_pi(last)], axis=-1)
+
+
 def _euler_to_rad(angles: Array, degrees: bool) -> Array:
     return jnp.deg2rad(angles) if degrees else angles
 
@@ -243,7 +323,7 @@ def _m2e(R: Array, axes: tuple[int, int, int]) -> Array:
     cb2 = R[..., i, i] ** 2 + R[..., i, j] ** 2
     pos = cb2 > 0
     cb = jnp.where(pos, jnp.sqrt(jnp.where(pos, cb2, 1.0)), 0.0)
-    b = jnp.arctan2(s * R[..., i, k], cb)
+    b = _atan2(s * R[..., i, k], cb)
     # First angle a from column k: (R[j,k], R[k,k]) = cos b (-s sin a, cos a).
     # At gimbal lock (cos b ~ 0) that column carries no information about a; there only
     # a + s c (b = +pi/2) or a - s c (b = -pi/2) is defined, and the split chosen here
@@ -254,7 +334,7 @@ def _m2e(R: Array, axes: tuple[int, int, int]) -> Array:
     xa = jnp.where(gimbal, R[..., j, j], R[..., k, k])
     # atan2(0, 0) has a NaN gradient: feed (0, 1) where both are exactly zero.
     zero = (ya == 0) & (xa == 0)
-    a = jnp.arctan2(ya, jnp.where(zero, 1.0, xa))
+    a = _atan2(ya, jnp.where(zero, 1.0, xa))
     # Last angle c from the residual M = R_i(a)^T R = R_j(b) R_k(c), whose row j is
     # row j of R_k(c): (M[j,j], s M[j,i]) = (cos c, sin c). Computing c from a (rather
     # than from R alone) makes the round trip reproduce R to rounding error even near
@@ -265,7 +345,7 @@ def _m2e(R: Array, axes: tuple[int, int, int]) -> Array:
     mjj = ca * R[..., j, j] + s * sa * R[..., k, j]
     yc, xc = s * mji, mjj
     zero_c = (yc == 0) & (xc == 0)
-    c = jnp.arctan2(yc, jnp.where(zero_c, 1.0, xc))
+    c = _atan2(yc, jnp.where(zero_c, 1.0, xc))
     return jnp.stack([a, b, c], axis=-1)
 
 
@@ -331,7 +411,7 @@ def quat_wxyz_to_euler(q: Float[ArrayLike, "*batch 4"], order: str, *, degrees: 
     """Quaternion ``[w, x, y, z]`` (normalised here) to intrinsic Euler angles (see `matrix_to_euler`)."""
     axes = _parse_order(order, "quat_wxyz_to_euler")
     degrees = _check_degrees(degrees, "quat_wxyz_to_euler")
-    ang = _m2e(_q2m(_as_float(q, "q", (4,), "quat_wxyz_to_euler")), axes)
+    ang = _q2e(_as_float(q, "q", (4,), "quat_wxyz_to_euler"), axes)
     return jnp.rad2deg(ang) if degrees else ang
 
 
@@ -430,7 +510,7 @@ def expmap_to_euler(v: Float[ArrayLike, "*batch 3"], order: str, *, degrees: boo
     """Exponential map (rad) to intrinsic Euler angles (see `matrix_to_euler`)."""
     axes = _parse_order(order, "expmap_to_euler")
     degrees = _check_degrees(degrees, "expmap_to_euler")
-    ang = _m2e(_q2m(_exp(_as_float(v, "v", (3,), "expmap_to_euler"))), axes)
+    ang = _q2e(_exp(_as_float(v, "v", (3,), "expmap_to_euler")), axes)
     return jnp.rad2deg(ang) if degrees else ang
 
 
