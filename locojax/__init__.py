@@ -19,6 +19,7 @@ from . import io as io
 from ._ident import PoMoespResult as PoMoespResult
 from ._ident import estimate_x0 as estimate_x0
 from ._ident import po_moesp as po_moesp
+from ._ident import sharded_hankel_gram as sharded_hankel_gram
 from ._stability import StableLstsqResult as StableLstsqResult
 from ._stability import stable_lstsq as stable_lstsq
 from ._refine import RefineResult as RefineResult

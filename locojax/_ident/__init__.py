@@ -7,3 +7,4 @@
 from ._po_moesp import PoMoespResult as PoMoespResult
 from ._po_moesp import po_moesp as po_moesp
 from ._x0 import estimate_x0 as estimate_x0
+from ._sharded import sharded_hankel_gram as sharded_hankel_gram

@@ -355,10 +355,16 @@ def _semidefinite_cholesky(G: np.ndarray, rtol: float) -> np.ndarray:
     return L
 
 
-def _host_factor(ws, s: int, m: int, p: int):
-    """Steps 1-2 on the host: the lower factor L of the permuted Gram (eq. 7, eq. 12-15)."""
+def _host_factor(ws, s: int, m: int, p: int, devices=None):
+    """Steps 1-2 on the host: the lower factor L of the permuted Gram (eq. 7, eq. 12-15);
+    with ``devices``, the Gram is summed over them (`sharded_hankel_gram`)."""
     perm = np.asarray(_row_perm(s, m, p))
-    G = sum(hankel_gram_host(w, s) for w in ws)
+    if devices is None:
+        G = sum(hankel_gram_host(w, s) for w in ws)
+    else:
+        from ._sharded import sharded_hankel_gram
+
+        G = sharded_hankel_gram(ws, s, devices)
     Gp = G[perm][:, perm]
     try:
         L = np.linalg.cholesky(Gp)
@@ -387,18 +393,19 @@ def _single_threaded_blas():
     return threadpool_limits(limits=1, user_api="blas")
 
 
-def _po_moesp_host(us, ys, su, sy, order, s, stable, max_radius, feedthrough, x0_samples):
+def _po_moesp_host(us, ys, su, sy, order, s, stable, max_radius, feedthrough, x0_samples, devices=None):
     """Steps 1-5 for concrete data in numpy/LAPACK: no XLA program is compiled, so the
-    cost does not depend on how many experiments there are or how long each is."""
+    cost does not depend on how many experiments there are or how long each is (except
+    the Gram with ``devices``, one compile per bucket)."""
     with _single_threaded_blas():
-        return _po_moesp_host_steps(us, ys, su, sy, order, s, stable, max_radius, feedthrough, x0_samples)
+        return _po_moesp_host_steps(us, ys, su, sy, order, s, stable, max_radius, feedthrough, x0_samples, devices)
 
 
-def _po_moesp_host_steps(us, ys, su, sy, order, s, stable, max_radius, feedthrough, x0_samples):
+def _po_moesp_host_steps(us, ys, su, sy, order, s, stable, max_radius, feedthrough, x0_samples, devices=None):
     m, p = us[0].shape[1], ys[0].shape[1]
     su, sy = np.asarray(su, np.float64), np.asarray(sy, np.float64)
     ws = [np.concatenate([u / su[None, :], y / sy[None, :]], axis=1) for u, y in zip(us, ys)]
-    L = _host_factor(ws, s, m, p)
+    L = _host_factor(ws, s, m, p, devices)
     sm, sp = s * m, s * p
     Uo, S, _ = np.linalg.svd(L[2 * sm + sp :, sm : 2 * sm + sp], full_matrices=False)  # eq. 8
     n = _select_order(S, s) if order is None else order
@@ -458,6 +465,7 @@ def po_moesp(
     feedthrough: bool = True,
     scale: bool = True,
     x0_samples: int | None = 1000,
+    devices=None,
 ) -> PoMoespResult:
     r"""Identify x_{t+1} = A x_t + B u_t, y_t = C x_t + D u_t by PO-MOESP (method.md eq. 5-16).
 
@@ -487,6 +495,11 @@ def po_moesp(
             those of the scaled data.
         x0_samples: x0 of each experiment is estimated (eq. 16) from its first
             ``x0_samples`` samples (all of them if None or if the record is shorter).
+        devices: None (default) builds the Gram on the host. A sequence of devices or a
+            one-axis ``Mesh`` named ``"batch"`` spreads the experiments over them, each
+            device adding its experiments' Grams, and sums the devices' with ``psum``
+            (`sharded_hankel_gram`): for data sets that do not fit one device. The rest
+            is the host factorisation. Needs concrete data.
 
     Returns:
         :class:`PoMoespResult` with ``model``, ``x0`` (K, n), ``singular_values``,
@@ -563,8 +576,10 @@ def po_moesp(
         su, sy = xp.ones(m), xp.ones(p)
     if x0_samples is not None and (isinstance(x0_samples, bool) or int(x0_samples) < 1):
         raise ValueError(f"po_moesp: x0_samples must be a positive integer or None, got {x0_samples!r}")
+    if devices is not None and traced:
+        raise ValueError("po_moesp: devices= needs concrete data (it shards them itself); drop it under jax.jit")
     if not traced:
-        return _po_moesp_host(us, ys, su, sy, order, s, stable, max_radius, bool(feedthrough), x0_samples)
+        return _po_moesp_host(us, ys, su, sy, order, s, stable, max_radius, bool(feedthrough), x0_samples, devices)
     su, sy = jnp.asarray(su, jnp.float64), jnp.asarray(sy, jnp.float64)
 
     # Every kernel that sees the samples takes them zero-padded to a length bucket with
