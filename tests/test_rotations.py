@@ -477,3 +477,69 @@ def test_degrees_is_required():
         rot.euler_to_matrix(np.zeros(3), "ZYX")  # type: ignore[call-arg]
     with pytest.raises(TypeError):
         rot.euler_to_matrix(np.zeros(3), "ZYX", True)  # type: ignore[misc]
+
+
+# ------------------------------------------------- Euler straight from the quaternion
+
+
+@pytest.mark.parametrize("order", ORDERS)
+def test_quat_to_euler_round_trips_at_and_near_gimbal_lock(order):
+    rng = np.random.default_rng(11 + ORDERS.index(order))
+    a = rng.uniform(-179.0, 179.0, size=(40, 3))
+    off = np.concatenate([np.zeros(8), 10.0 ** -rng.uniform(1, 9, size=32)])
+    a[:, 1] = np.where(np.arange(40) % 2 == 0, 1.0, -1.0) * (90.0 - off)
+    ref = Rotation.from_euler(order, a, degrees=True)
+    q = jnp.asarray(_wxyz(ref, (40,)))
+    for scale in (1.0, 3.0):  # the closed form is scale-free
+        e = np.asarray(rot.quat_wxyz_to_euler(scale * q, order, degrees=True))
+        np.testing.assert_allclose(Rotation.from_euler(order, e, degrees=True).as_matrix(), ref.as_matrix(), atol=1e-12)
+        assert np.all(np.abs(e[:, 1]) <= 90.0) and np.all(np.abs(e) <= 180.0)
+        np.testing.assert_allclose(e[:8, 2], 0.0, atol=1e-9)  # the split at exact gimbal lock
+
+
+@pytest.mark.parametrize("order", ORDERS)
+def test_float32_euler_matches_scipy(order):
+    r = Rotation.random(500, random_state=5)
+    R32 = jnp.asarray(r.as_matrix(), jnp.float32)
+    v32 = jnp.asarray(r.as_rotvec(), jnp.float32)
+    ref = r.as_matrix()
+    for e in (rot.matrix_to_euler(R32, order, degrees=False), rot.expmap_to_euler(v32, order, degrees=False)):
+        assert e.dtype == jnp.float32
+        back = Rotation.from_euler(order, np.asarray(e, np.float64)).as_matrix()
+        np.testing.assert_allclose(back, ref, atol=2e-6)
+
+
+def test_float32_atan2_accuracy_and_gradient():
+    rng = np.random.default_rng(2)
+    y, x = (rng.standard_normal(20000).astype(np.float32) * 10.0 ** rng.uniform(-3, 3, 20000).astype(np.float32)
+            for _ in range(2))
+    y[:4], x[:4] = [0.0, 1.0, 0.0, -1.0], [1.0, 0.0, -1.0, 0.0]
+    got = np.asarray(rot._atan2(jnp.asarray(y), jnp.asarray(x)))
+    np.testing.assert_allclose(got, np.arctan2(y.astype(np.float64), x.astype(np.float64)), rtol=0, atol=3e-7)
+    g = jax.jit(jax.grad(lambda y, x: jnp.sum(rot._atan2(y, x)), argnums=(0, 1)))
+    gy, gx = g(jnp.asarray(y[4:]), jnp.asarray(x[4:]))
+    r2 = (x[4:].astype(np.float64) ** 2 + y[4:].astype(np.float64) ** 2)
+    np.testing.assert_allclose(np.asarray(gy), x[4:] / r2, rtol=2e-4, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(gx), -y[4:] / r2, rtol=2e-4, atol=1e-6)
+    z = jnp.zeros((), jnp.float32)
+    assert all(np.isfinite(np.asarray(d)) for d in g(z, z))
+
+
+@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
+def test_expmap_to_euler_gradients_finite_near_zero_and_pi(dtype):
+    u = np.array([0.3, -0.5, 0.81]) / np.linalg.norm([0.3, -0.5, 0.81])
+    vs = jnp.asarray(np.stack([0.0 * u, 1e-7 * u, 1e-3 * u, (math.pi - 1e-6) * u, math.pi * u]), dtype)
+    f = jax.jit(jax.vmap(jax.jacrev(lambda v: rot.expmap_to_euler(v, "ZYX", degrees=False))))
+    J = np.asarray(f(vs))
+    assert np.all(np.isfinite(J))
+    # at the identity the Euler angles are (v_z, v_y, v_x) to first order
+    np.testing.assert_allclose(J[0], np.eye(3)[::-1], atol=1e-6)
+    # finite differences away from the branch at exactly pi
+    v = np.asarray(vs[3], np.float64) * 0.999
+    eps = 1e-6
+    fd = np.stack([(np.asarray(rot.expmap_to_euler(jnp.asarray(v + eps * e), "ZYX", degrees=False))
+                    - np.asarray(rot.expmap_to_euler(jnp.asarray(v - eps * e), "ZYX", degrees=False))) / (2 * eps)
+                   for e in np.eye(3)], axis=1)
+    if dtype == jnp.float64:
+        Jv = np.asarray(jax.jacrev(lambda v: rot.expmap_to_euler(v, "ZYX", degrees=False))(jnp.asarray(v)))
+        np.testing.assert_allclose(Jv, fd, atol=1e-6)
