@@ -10,8 +10,8 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import REPO
+
 from locojax import po_moesp, sharded_hankel_gram
 from locojax._ident._hankel import hankel_gram_host
 
@@ -74,7 +74,7 @@ print("OK")
 def test_two_forced_devices_equal_one():
     env = dict(os.environ, PYTHONPATH=str(REPO),
                XLA_FLAGS="--xla_force_host_platform_device_count=2 --xla_cpu_multi_thread_eigen=false")
-    p = subprocess.run([sys.executable, "-c", _TWO_DEVICES], cwd=REPO, env=env, capture_output=True, text=True,
+    p = subprocess.run([sys.executable, "-c", _TWO_DEVICES], cwd=REPO, env=env, capture_output=True, text=True, check=False,
                        timeout=120)
     assert p.returncode == 0 and "OK" in p.stdout, (p.stdout + p.stderr)[-3000:]
 

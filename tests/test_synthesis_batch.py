@@ -1,18 +1,36 @@
 """synthesize_batch (many characters in one vmapped call) against per-path synthesize.
 
 The reference is `synthesize`, which rolls out one path and writes a Motion of rotation
-matrices; the batch returns Euler angles, so both are compared as rotation matrices
-(robust to the +-180 degree branch of Euler angles).
+matrices; the batch returns Euler angles (or another output kind), so both are compared
+as rotation matrices (robust to the +-180 degree branch of Euler angles) or positions.
+Several devices and several processes run in subprocesses: a process's device count is
+fixed when JAX starts.
 """
+
+import os
+import socket
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import REPO
+from scipy.spatial.transform import Rotation
 
 from locojax import rotations as rot
+from locojax.locomotion import (
+    OUTPUT_KINDS,
+    BatchSynthesis,
+    distributed_shard,
+    load_pretrained,
+    path_from_spec,
+    synthesize,
+    synthesize_batch,
+)
 from locojax.locomotion import euler_orders as _euler_orders
-from locojax.locomotion import load_pretrained, path_from_spec, synthesize, synthesize_batch
+from locojax.locomotion._batch import _convert
 
 T = 240  # 2 s at 120 Hz: short, but long enough for the stride-phase FFT
 
@@ -31,7 +49,9 @@ def paths(model):
 
 
 def _batch(model, paths, **kw):
-    return jax.tree_util.tree_map(np.asarray, synthesize_batch(model, paths, **kw))
+    res = synthesize_batch(model, paths, **kw)
+    assert isinstance(res, BatchSynthesis)
+    return res.full_paths, res.pelvis, res.chains
 
 
 def _matrices(euler, order):
@@ -40,7 +60,7 @@ def _matrices(euler, order):
 
 @pytest.fixture(scope="module")
 def batch64(model, paths):
-    return _batch(model, paths, dtype=jnp.float64)
+    return jax.tree_util.tree_map(np.asarray, _batch(model, paths, dtype=jnp.float64))
 
 
 def test_batch_equals_separate_synthesize(model, paths, batch64):
@@ -66,7 +86,7 @@ def test_batch_equals_separate_synthesize(model, paths, batch64):
 
 def test_chunked_equals_unchunked(model, paths, batch64):
     # two chunks of 2 (no remainder: a remainder would compile the graph twice, slowly)
-    chunked = _batch(model, paths, dtype=jnp.float64, chunk=2)
+    chunked = jax.tree_util.tree_map(np.asarray, _batch(model, paths, dtype=jnp.float64, chunk=2))
     for a, b in zip(jax.tree_util.tree_leaves(chunked), jax.tree_util.tree_leaves(batch64)):
         assert a.shape == b.shape
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-10)
@@ -75,7 +95,7 @@ def test_chunked_equals_unchunked(model, paths, batch64):
 def test_float32_matches_float64(model, paths, batch64):
     # x64 off inside: every intermediate (jnp.zeros defaults included) is then float32.
     with jax.enable_x64(False):
-        b32 = _batch(model, paths, dtype=jnp.float32)
+        b32 = jax.tree_util.tree_map(np.asarray, _batch(model, paths, dtype=jnp.float32))
     assert all(a.dtype == np.float32 for a in jax.tree_util.tree_leaves(b32))
     np.testing.assert_allclose(b32[0], batch64[0], atol=1e-4)  # metres
     orders = _euler_orders(model)
@@ -87,3 +107,123 @@ def test_float32_matches_float64(model, paths, batch64):
 def test_bad_chunk(model, paths):
     with pytest.raises(ValueError, match="chunk"):
         synthesize_batch(model, paths, chunk=0)
+
+
+def test_bad_output_names_the_kinds(model, paths):
+    with pytest.raises(ValueError, match="output must be one of 'expmap', 'quat', 'euler', 'matrix', 'positions'"):
+        synthesize_batch(model, paths, output="bvh")
+    with pytest.raises(ValueError, match="devices"):
+        synthesize_batch(model, paths, devices=[])
+
+
+def test_positions_are_the_motions_forward_kinematics(model, paths):
+    res = synthesize_batch(model, paths[:1], output="positions", dtype=jnp.float64, cleanup=False)
+    d = res.to_dict()
+    assert d["output"] == "positions" and len(d["chains"]) == 5
+    motion = synthesize(model, paths[0], cleanup=False)
+    sk = model.skeleton
+    world = motion.positions() * sk.metres_per_unit
+    np.testing.assert_allclose(d["pelvis"][0], world[:, sk.index(model.spec.pelvis)], atol=1e-9)
+    np.testing.assert_allclose(d["full_paths"][0], world[:, sk.index(model.spec.pelvis)], atol=1e-9)
+    for (_, joints), pos in zip(model.spec.chains, d["chains"]):
+        np.testing.assert_allclose(pos[0], world[:, [sk.index(n) for n in joints]], atol=1e-9)
+
+
+def test_quaternions_without_cleanup_equal_synthesize(model, paths):
+    res = synthesize_batch(model, paths[1:2], output="quat", dtype=jnp.float64, cleanup=False)
+    motion = synthesize(model, paths[1], cleanup=False)
+    sk = model.skeleton
+    np.testing.assert_allclose(np.asarray(res.full_paths[0]), motion.root_positions * sk.metres_per_unit, atol=1e-9)
+    pelvis = np.asarray(res.pelvis[0])
+    np.testing.assert_allclose(np.linalg.norm(pelvis, axis=-1), 1.0, atol=1e-12)
+    assert np.all(pelvis[:, 0] >= 0)
+    np.testing.assert_allclose(np.asarray(rot.quat_wxyz_to_matrix(pelvis)), motion.rotations[:, sk.index(model.spec.pelvis)], atol=1e-9)
+    for (_, joints), q in zip(model.spec.chains, res.chains):
+        R = np.asarray(rot.quat_wxyz_to_matrix(q[0]))
+        np.testing.assert_allclose(R, motion.rotations[:, [sk.index(n) for n in joints]], atol=1e-9)
+
+
+@pytest.mark.parametrize("order_mix", [("ZYX",) * 3, ("XZY", "ZYX", "YXZ")])
+@pytest.mark.parametrize("from_matrix", [False, True])
+def test_conversions_match_scipy(order_mix, from_matrix):
+    """Every output kind, from exp-maps (the cascade) and from matrices (cleaned legs)."""
+    r = Rotation.random(5 * len(order_mix), random_state=3)
+    v = r.as_rotvec().reshape(5, len(order_mix), 3)
+    x = jnp.asarray(r.as_matrix().reshape(5, len(order_mix), 3, 3) if from_matrix else v)
+    out = {k: np.asarray(_convert(x, k, order_mix, from_matrix)) for k in OUTPUT_KINDS if k != "positions"}
+    R = r.as_matrix().reshape(5, len(order_mix), 3, 3)
+    np.testing.assert_allclose(out["matrix"], R, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(rot.quat_wxyz_to_matrix(out["quat"])), R, atol=1e-12)
+    assert np.all(out["quat"][..., 0] >= 0)
+    np.testing.assert_allclose(np.asarray(rot.expmap_to_matrix(out["expmap"])), R, atol=1e-12)
+    for j, order in enumerate(order_mix):
+        ref = Rotation.from_matrix(R[:, j]).as_euler(order, degrees=True)
+        np.testing.assert_allclose(out["euler"][:, j], ref, atol=1e-9)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def _run(args, env_extra, timeout=120):
+    env = dict(os.environ, PYTHONPATH=str(REPO), **env_extra)
+    return subprocess.Popen([sys.executable, *args], cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+_TWO_DEVICES = """
+import jax, jax.numpy as jnp, numpy as np
+jax.config.update("jax_enable_x64", True)
+from locojax.locomotion import load_pretrained, path_from_spec, synthesize_batch
+m = load_pretrained()
+h, v = float(m.pelvis_height), float(m.walking_speed)
+paths = np.stack([path_from_spec(f"line 1; arc 1.5 {a}; line 3", speed=v, fps=120, height=h)[:240] for a in (-60.0, 30.0, 90.0)])
+assert len(jax.devices()) == 2
+# 3 paths on 2 devices: padded to 4, sharded 2 + 2, cut back to 3
+one = synthesize_batch(m, paths, output="expmap", dtype=jnp.float64, devices=jax.devices()[:1])
+two = synthesize_batch(m, paths, output="expmap", dtype=jnp.float64)
+for a, b in zip(jax.tree_util.tree_leaves(one), jax.tree_util.tree_leaves(two)):
+    assert a.shape == b.shape, (a.shape, b.shape)
+    assert np.abs(np.asarray(a) - np.asarray(b)).max() <= 1e-6
+# a multiple of the device count stays sharded: one path per device
+even = synthesize_batch(m, paths[:2], output="expmap", cleanup=False)
+for a in jax.tree_util.tree_leaves(even):
+    assert [s.data.shape[0] for s in a.addressable_shards] == [1, 1], a.sharding
+print("OK")
+"""
+
+
+def test_two_forced_devices_equal_one():
+    flags = "--xla_force_host_platform_device_count=2 --xla_cpu_multi_thread_eigen=false"
+    p = _run(["-c", _TWO_DEVICES], {"XLA_FLAGS": flags})
+    out, _ = p.communicate(timeout=120)
+    assert p.returncode == 0 and "OK" in out, out[-3000:]
+
+
+def test_distributed_shard_single_process():
+    assert distributed_shard(5) == slice(0, 5)
+    assert distributed_shard(0) == slice(0, 0)
+    with pytest.raises(ValueError, match="n must be"):
+        distributed_shard(-1)
+
+
+def test_two_processes_write_their_shards(model, paths, tmp_path):
+    """jax.distributed on localhost: each process synthesises and writes its own slice."""
+    port = _free_port()
+    script = str(REPO / "benchmarks" / "distributed_synthesis.py")
+    common = ["--coordinator", f"localhost:{port}", "--num-processes", "2", "--paths", "3", "--frames", str(T),
+              "--output", "expmap", "--dtype", "float64", "--no-cleanup", "--out", str(tmp_path)]
+    procs = [_run([script, *common, "--process-id", str(i)], {}) for i in range(2)]
+    outs = [p.communicate(timeout=120)[0] for p in procs]
+    assert all(p.returncode == 0 for p in procs), "\n".join(o[-2000:] for o in outs)
+    files = sorted(tmp_path.glob("*.npz"))
+    assert [f.name for f in files] == ["walks_000000.npz", "walks_000002.npz"]
+    parts = [np.load(f) for f in files]
+    assert [p["full_paths"].shape[0] for p in parts] == [2, 1]
+    got = np.concatenate([p["paths"] for p in parts])
+    ref = synthesize_batch(model, got, output="expmap", dtype=jnp.float64, cleanup=False).to_dict()
+    np.testing.assert_allclose(np.concatenate([p["full_paths"] for p in parts]), ref["full_paths"], atol=1e-6)
+    np.testing.assert_allclose(np.concatenate([p["pelvis"] for p in parts]), ref["pelvis"], atol=1e-6)
+    for k in range(5):
+        np.testing.assert_allclose(np.concatenate([p[f"chain{k}"] for p in parts]), ref["chains"][k], atol=1e-6)

@@ -52,7 +52,10 @@ from ._pretrained import load_pretrained as load_pretrained
 from ._synthesis import chain_cascade as chain_cascade
 from ._synthesis import euler_orders as euler_orders
 from ._synthesis import synthesize as synthesize
-from ._synthesis import synthesize_batch as synthesize_batch
+from ._batch import OUTPUT_KINDS as OUTPUT_KINDS
+from ._batch import BatchSynthesis as BatchSynthesis
+from ._batch import distributed_shard as distributed_shard
+from ._batch import synthesize_batch as synthesize_batch
 from ._footplant import FootplantOptions as FootplantOptions
 from ._footplant import Footplants as Footplants
 from ._footplant import clean_chain_rotations as clean_chain_rotations

@@ -3,10 +3,8 @@
 import math
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
 
 from . import chains as _chains
 from .. import rotations as _rot
@@ -26,7 +24,7 @@ from ._features import (
 )
 from ._limits import check_frame_count
 from ._model import LocomotionModel
-from ._footplant import clean_chain_rotations, clean_footplants
+from ._footplant import clean_footplants
 from ._gait import path_speed_turn
 from ._paths import heading_from_path, split_path
 from ._preset import Preset
@@ -229,69 +227,6 @@ def _to_motion(model, full, pelvis_R, outs, fps) -> Motion:
         frame_time=1.0 / dst,
     )
     return _chains.chains_to_motion(data, model.spec, model.skeleton)
-
-
-def synthesize_batch(
-    model: LocomotionModel,
-    paths: Float[Array, "batch time 3"],
-    *,
-    dtype=jnp.float32,
-    chunk: int | None = None,
-    cleanup: bool = True,
-):
-    """Many characters at once: artificial paths (batch, time, 3) -> joint Euler angles.
-
-    One jit-compiled, vmapped call rolls out the gait generator, PS and the five chains
-    for every path, holds planted feet in place (``cleanup``, as in `synthesize`) and
-    converts every chain joint's rotation to Euler angles in its BVH channel order. Runs in ``dtype`` (float32 by default: synthesis needs no float64).
-    ``chunk`` (paths per chunk, default: the whole batch) bounds peak memory: inside the
-    same jitted call the batch is processed ``chunk`` paths at a time (``lax.map`` over
-    vmapped chunks), with the same results. Unchunked, the per-frame intermediates take
-    about 4 MiB per float32 path of 1200 frames (measured: +1 GiB RSS for 256 paths), so
-    use e.g. ``chunk=256`` for thousands of paths.
-    Returns ``(full_paths (B, T, 3), pelvis_euler (B, T, 3), chain_euler)`` with
-    ``chain_euler`` a tuple of five (B, T, joints, 3) arrays, in degrees.
-    """
-    paths = jnp.asarray(paths)
-    if paths.ndim != 3 or paths.shape[2] != 3:
-        raise ValueError(f"paths must have shape (batch, time, 3), got {paths.shape}")
-    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
-        raise ValueError(f"chunk must be a positive int (paths per chunk) or None, got {chunk!r}")
-    for k, p in enumerate(np.asarray(paths)):
-        try:
-            check_speed(model, _check_path(p))
-        except ValueError as e:
-            raise ValueError(f"paths[{k}]: {e}") from None
-    cast = jax.tree_util.tree_map(lambda a: a.astype(dtype) if eqx.is_inexact_array(a) else a, model)
-    return _batch_jit(cast, paths.astype(dtype), chunk, bool(cleanup))
-
-
-@eqx.filter_jit
-def _batch_jit(model, paths, chunk=None, cleanup=True):
-    orders = euler_orders(model)
-
-    def one(main):
-        full, psi, pelvis_R, outs = drive(model, main, None, model.fps)
-        if cleanup:
-            mats = tuple(_rot.expmap_to_matrix(o.reshape(o.shape[0], -1, 3)) for o in outs)
-            full, pelvis_R, mats = clean_chain_rotations(model.skeleton, model.spec, model.fps, full, pelvis_R, mats)
-            joints = [[m[:, j] for j in range(m.shape[1])] for m in mats]
-            euler = _rot.matrix_to_euler
-        else:
-            joints = [[o[:, 3 * j : 3 * j + 3] for j in range(o.shape[1] // 3)] for o in outs]
-            euler = _rot.expmap_to_euler
-        pelvis = _rot.matrix_to_euler(pelvis_R, orders[0], degrees=True)
-        chains = tuple(
-            jnp.stack([euler(x, order, degrees=True) for x, order in zip(js, chain)], axis=1)
-            for js, chain in zip(joints, orders[1:])
-        )
-        return full, pelvis, chains
-
-    if chunk is None or chunk >= paths.shape[0]:
-        return jax.vmap(one)(paths)
-    # lax.map vmaps `one` over `chunk` paths at a time (and the remainder once), so only
-    # one chunk's intermediates are live; the stacked outputs are the same arrays.
-    return jax.lax.map(one, paths, batch_size=chunk)
 
 
 def euler_orders(model) -> tuple:

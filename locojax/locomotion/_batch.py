@@ -1,0 +1,310 @@
+"""Batch synthesis: many artificial paths in one jitted call, in the output kind asked for.
+
+The pipeline per path is `drive` (gait generator, PS, the five-chain cascade), the
+optional foot-plant clean-up (`clean_chain_rotations`, on the legs only) and one
+conversion of every joint rotation into the requested kind; the batch is ``jax.vmap``
+over paths, ``lax.map`` over chunks of them, and ``jax.shard_map`` over the local devices
+(a one-axis ``Mesh`` named ``"batch"``). Across hosts, each ``jax.distributed`` process
+synthesises the slice `distributed_shard` gives it.
+"""
+
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
+from jaxtyping import Array, Float
+
+from .. import rotations as _rot
+from ._footplant import _fk, clean_chain_rotations
+from ._model import LocomotionModel
+from ._synthesis import _check_path, check_speed, drive, euler_orders
+
+#: Output kinds of `synthesize_batch`, cheapest first: the cascade's exp-maps as they come,
+#: unit quaternions (one sin/cos pair per joint), Euler angles in each joint's BVH order
+#: (three atan2 more), rotation matrices, world joint positions (forward kinematics).
+OUTPUT_KINDS = ("expmap", "quat", "euler", "matrix", "positions")
+
+_LEGS = 2  # the clean-up changes chains S1, S2 (the legs) and the pelvis position only
+
+
+class BatchSynthesis(eqx.Module):
+    """Result of `synthesize_batch`: B walks of T frames.
+
+    ``full_paths`` (B, T, 3): the pelvis path in metres (zig-zag added; after the
+    clean-up's root adjustment). ``pelvis`` and ``chains`` (a tuple of five, S1..S5 in
+    the chain spec's order, each (B, T, joints, ...)) hold the pelvis's and every chain
+    joint's rotation (local, ``v_parent = R v_child``) in the ``output`` kind:
+
+    * ``"expmap"``: (..., 3) rad, ``v = theta u`` (the cascade's output; the cleaned legs
+      and the pelvis have ``|v| <= pi``).
+    * ``"quat"``: (..., 4) unit quaternions ``[w, x, y, z]`` with ``w >= 0``.
+    * ``"euler"``: (..., 3) degrees, intrinsic, in each joint's BVH channel order
+      (``orders``), middle angle in [-90, 90]: ready for a BVH file.
+    * ``"matrix"``: (..., 3, 3).
+    * ``"positions"``: (..., 3) world joint positions in metres instead of rotations
+      (``pelvis`` is the pelvis joint's position).
+
+    ``orders`` is `euler_orders` of the model: the pelvis's, then each chain's joints'.
+    """
+
+    full_paths: Float[Array, "batch time 3"]
+    pelvis: Array
+    chains: tuple[Array, ...]
+    output: str = eqx.field(static=True)
+    orders: tuple = eqx.field(static=True)
+
+    def __check_init__(self):
+        if self.output not in OUTPUT_KINDS:
+            raise ValueError(f"BatchSynthesis: output must be one of {', '.join(OUTPUT_KINDS)}, got {self.output!r}")
+
+    def to_dict(self) -> dict:
+        """Plain numpy arrays and strings (for ``np.savez`` or JSON): a host copy."""
+        return {
+            "output": self.output,
+            "orders": [self.orders[0], [list(o) for o in self.orders[1:]]],
+            "full_paths": np.asarray(self.full_paths),
+            "pelvis": np.asarray(self.pelvis),
+            "chains": [np.asarray(c) for c in self.chains],
+        }
+
+
+def _check_output(output) -> str:
+    if not isinstance(output, str) or output not in OUTPUT_KINDS:
+        raise ValueError(f"output must be one of {', '.join(repr(k) for k in OUTPUT_KINDS)}, got {output!r}")
+    return output
+
+
+def _from_expmap(v: Array, kind: str, order: str) -> Array:
+    if kind == "expmap":
+        return v
+    q = _rot._exp(v)
+    if kind == "quat":
+        return _rot._canonical(q)  # |q| = 1 already: cos^2 + (sin theta/2 / theta)^2 theta^2
+    if kind == "euler":
+        return jnp.rad2deg(_rot._q2e(q, _rot._parse_order(order, "synthesize_batch")))
+    return _rot._q2m(q)
+
+
+def _from_matrix(R: Array, kind: str, order: str) -> Array:
+    if kind == "matrix":
+        return R
+    if kind == "euler":
+        return jnp.rad2deg(_rot._m2e(R, _rot._parse_order(order, "synthesize_batch")))
+    q = _rot._m2q(R)
+    return q if kind == "quat" else _rot._log(q)
+
+
+def _convert(x: Array, kind: str, orders: tuple, from_matrix: bool) -> Array:
+    """(T, joints, 3) exp-maps or (T, joints, 3, 3) matrices -> (T, joints, ...) of ``kind``.
+
+    Joints sharing an Euler order are converted as one array (one fused kernel, not one
+    per joint); other kinds do not depend on the order.
+    """
+    f = _from_matrix if from_matrix else _from_expmap
+    if kind != "euler" or len(set(orders)) == 1:
+        return f(x, kind, orders[0])
+    out = [None] * len(orders)
+    for order in dict.fromkeys(orders):
+        idx = [j for j, o in enumerate(orders) if o == order]
+        y = f(x[:, np.asarray(idx)], kind, order)
+        for n, j in enumerate(idx):
+            out[j] = y[:, n]
+    return jnp.stack(out, axis=1)
+
+
+def _positions(skeleton, spec, full, pelvis_R, mats):
+    """World positions (metres) of the pelvis and of every chain joint, as `chains_to_motion`
+    poses the skeleton: dropped joints identity, rest offsets, pelvis ancestors identity."""
+    T, dtype = full.shape[0], full.dtype
+    pelvis = skeleton.index(spec.pelvis)
+    offsets = jnp.asarray(skeleton.offsets).astype(dtype)
+    # the pelvis's offsets from the root (identity rotations between), as in
+    # `clean_chain_rotations`: the root sits at the pelvis position minus them
+    ancestors = _ancestry(skeleton.parents, pelvis)[:-1]
+    shift = jnp.sum(offsets[np.asarray(ancestors, dtype=int)], axis=0) if ancestors else jnp.zeros(3, dtype)
+    idx = [[skeleton.index(n) for n in joints] for _, joints in spec.chains]
+    flat = [pelvis] + [i for c in idx for i in c]
+    rot = jnp.broadcast_to(jnp.eye(3, dtype=dtype), (T, skeleton.n_joints, 3, 3))
+    rot = rot.at[:, np.asarray(flat)].set(jnp.concatenate([pelvis_R[:, None]] + list(mats), axis=1))
+    tr = jnp.broadcast_to(offsets[None], (T, skeleton.n_joints, 3))
+    tr = tr.at[:, 0].set(full / skeleton.metres_per_unit - shift[None])
+    parents = tuple(skeleton.parents)
+    needed = sorted({a for i in flat for a in _ancestry(parents, i)})
+    _, pos = _fk(rot, tr, parents, needed)
+    mpu = skeleton.metres_per_unit
+    return pos[pelvis] * mpu, tuple(jnp.stack([pos[i] for i in c], axis=1) * mpu for c in idx)
+
+
+def _ancestry(parents, j):
+    out = []
+    while j >= 0:
+        out.append(j)
+        j = parents[j]
+    return out
+
+
+def _one_path(model: LocomotionModel, main, kind: str, cleanup: bool):
+    """One artificial path (T, 3) -> (full path, pelvis, five chains) in ``kind``."""
+    orders = euler_orders(model)
+    full, _, pelvis_R, outs = drive(model, main, None, model.fps)
+    T = main.shape[0]
+    v = [o.reshape(T, -1, 3) for o in outs]
+    mats = [None] * len(v)  # chains known as matrices (the cleaned legs)
+    if cleanup:
+        eye = jnp.eye(3, dtype=full.dtype)
+        # the clean-up's forward kinematics reach the toes only: trunk and arms as identity
+        given = tuple(
+            _rot.expmap_to_matrix(x) if k < _LEGS else jnp.broadcast_to(eye, x.shape[:-1] + (3, 3))
+            for k, x in enumerate(v)
+        )
+        full, pelvis_R, cleaned = clean_chain_rotations(model.skeleton, model.spec, model.fps, full, pelvis_R, given)
+        mats[:_LEGS] = cleaned[:_LEGS]
+    if kind == "positions":
+        R = tuple(m if m is not None else _rot._q2m(_rot._exp(x)) for m, x in zip(mats, v))
+        pelvis, chains = _positions(model.skeleton, model.spec, full, pelvis_R, R)
+        return full, pelvis, chains
+    pelvis = _from_matrix(pelvis_R, kind, orders[0])
+    chains = tuple(
+        _convert(m if m is not None else x, kind, o, m is not None) for m, x, o in zip(mats, v, orders[1:])
+    )
+    return full, pelvis, chains
+
+
+def _local_batch(model, paths, kind, cleanup, chunk):
+    """The paths on one device: vmapped, ``chunk`` at a time when given."""
+
+    def one(main):
+        return _one_path(model, main, kind, cleanup)
+
+    if chunk is None or chunk >= paths.shape[0]:
+        return jax.vmap(one)(paths)
+    # lax.map vmaps `one` over `chunk` paths at a time (and the remainder once), so only
+    # one chunk's intermediates are live; the stacked outputs are the same arrays.
+    return jax.lax.map(one, paths, batch_size=chunk)
+
+
+@eqx.filter_jit
+def _batch_jit(model, paths, kind, cleanup, chunk, mesh):
+    if mesh is None:
+        return _local_batch(model, paths, kind, cleanup, chunk)
+    params, static = eqx.partition(model, eqx.is_array)
+
+    def local(p, x):
+        return _local_batch(eqx.combine(p, static), x, kind, cleanup, chunk)
+
+    # every device rolls out its own paths: no collective, the model replicated; the
+    # scans start from replicated initial states, so the varying-axis check is off
+    return jax.shard_map(local, mesh=mesh, in_specs=(P(), P("batch")), out_specs=P("batch"), check_vma=False)(
+        params, paths
+    )
+
+
+def _check_paths(model, paths: np.ndarray) -> None:
+    """`_check_path` and `check_speed` for every path, vectorised; per path to name a bad one."""
+    lo, hi = model.gait.allowed_speeds()
+    ok = paths.shape[1] >= 4 and bool(np.all(np.isfinite(paths)))
+    if ok:
+        v = np.linalg.norm(np.diff(paths[:, :, [0, 2]], axis=1), axis=2) * model.fps
+        ok = bool(v.min() >= lo and v.max() <= hi)
+    if ok:
+        return
+    for k, p in enumerate(paths):
+        try:
+            check_speed(model, _check_path(p))
+        except ValueError as e:
+            raise ValueError(f"paths[{k}]: {e}") from None
+
+
+def _mesh(devices) -> Mesh | None:
+    if isinstance(devices, Mesh):
+        if devices.axis_names != ("batch",):
+            raise ValueError(f"devices: a Mesh must have the one axis ('batch',), got {devices.axis_names}")
+        return devices if devices.size > 1 else None
+    devs = jax.local_devices() if devices is None else list(devices)
+    if not devs:
+        raise ValueError("devices must name at least one device (or be None: all local devices)")
+    return Mesh(np.asarray(devs), ("batch",)) if len(devs) > 1 else None
+
+
+def synthesize_batch(
+    model: LocomotionModel,
+    paths: Float[Array, "batch time 3"],
+    *,
+    output: str = "euler",
+    dtype=jnp.float32,
+    chunk: int | None = None,
+    cleanup: bool = True,
+    devices: Sequence[jax.Device] | Mesh | None = None,
+) -> BatchSynthesis:
+    """Many characters at once: artificial paths (batch, time, 3) in metres -> a `BatchSynthesis`.
+
+    One jit-compiled call rolls out the gait generator, PS and the five chains for every
+    path (as `synthesize` with ``real=False``), holds planted feet in place (``cleanup``,
+    the same clean-up as `synthesize`, run on the legs inside the call) and converts each
+    rotation once into ``output`` (see `OUTPUT_KINDS` and `BatchSynthesis`): choose the
+    kind you use, the conversions are most of the cost. Runs in ``dtype`` (float32 by
+    default: synthesis needs no float64; float32 Euler angles use a polynomial atan2
+    accurate to 3e-7 rad).
+
+    ``chunk`` (paths per chunk and device, default: all) bounds peak memory: the batch is
+    processed ``chunk`` paths at a time (``lax.map`` over vmapped chunks) inside the same
+    call, with the same results. The intermediates take about 2.3 KiB per float32
+    character-frame unchunked (measured), so use e.g. ``chunk=128`` for thousands of paths.
+
+    ``devices`` (default: every local device, ``jax.local_devices()``) runs data-parallel:
+    the batch axis of a one-axis ``Mesh`` named ``"batch"`` (pass one, or a device list)
+    is sharded, each device synthesises its paths (``jax.shard_map``; no communication),
+    and the results stay sharded on the devices. A batch that is not a multiple of the
+    device count is padded with copies of its last path and the padding dropped. In a
+    ``jax.distributed`` run, pass each process's own slice (`distributed_shard`).
+
+    ValueError for malformed paths, speeds the model cannot walk (`check_speed`, per
+    path: a host copy of ``paths``), a bad ``chunk`` or an unknown ``output``.
+    """
+    kind = _check_output(output)
+    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
+        raise ValueError(f"chunk must be a positive int (paths per chunk) or None, got {chunk!r}")
+    shape = tuple(np.shape(paths))
+    if len(shape) != 3 or shape[2] != 3:
+        raise ValueError(f"paths must have shape (batch, time, 3), got {shape}")
+    if shape[0] < 1:
+        raise ValueError("paths must hold at least one path")
+    _check_paths(model, np.asarray(paths, np.float64))
+    mesh = _mesh(devices)
+    cast = jax.tree_util.tree_map(lambda a: a.astype(dtype) if eqx.is_inexact_array(a) else a, model)
+    x = jnp.asarray(paths, dtype)
+    B = shape[0]
+    if mesh is not None:
+        pad = -B % mesh.size
+        if pad:
+            x = jnp.concatenate([x, jnp.broadcast_to(x[-1:], (pad,) + x.shape[1:])], axis=0)
+        x = jax.device_put(x, NamedSharding(mesh, P("batch")))
+    full, pelvis, chains = _batch_jit(cast, x, kind, bool(cleanup), chunk, mesh)
+    if mesh is not None and x.shape[0] != B:
+        full, pelvis, chains = jax.tree_util.tree_map(lambda a: a[:B], (full, pelvis, chains))
+    return BatchSynthesis(full, pelvis, tuple(chains), kind, euler_orders(model))
+
+
+def distributed_shard(n: int) -> slice:
+    """The slice of ``n`` items that this ``jax.distributed`` process handles.
+
+    Contiguous, in process order, sizes differing by at most one; the whole range in a
+    single-process run. Each process synthesises and writes its own slice::
+
+        jax.distributed.initialize(coordinator_address="host0:1234", num_processes=P, process_id=i)
+        part = distributed_shard(len(paths))
+        result = synthesize_batch(model, paths[part])   # this host's devices
+        np.savez(f"walks_{part.start:06d}.npz", **flat(result.to_dict()))
+
+    (``benchmarks/distributed_synthesis.py`` is a runnable example.)
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ValueError(f"distributed_shard: n must be a non-negative int (the number of paths), got {n!r}")
+    count, index = jax.process_count(), jax.process_index()
+    base, extra = divmod(int(n), count)
+    start = index * base + min(index, extra)
+    return slice(start, start + base + (index < extra))
