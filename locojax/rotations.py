@@ -198,16 +198,49 @@ def _canonical(q: Array) -> Array:
     return jnp.where(q[..., :1] < 0, -q, q)
 
 
-def _exp(v: Array) -> Array:
-    theta2, theta, pos = _safe_norm(v)
+def _stack_last(parts) -> Array:
+    """``jnp.stack(parts, axis=-1)``, built along axis 0 and moved last.
+
+    XLA's CPU backend vectorises along the minor axis: a fused stack onto a minor axis of
+    3 or 4 ran about 3x slower than this (measured, 12 against 4 ns per vector), and the
+    elementwise maths before it is best done on the separate components ("parts").
+    """
+    return jnp.moveaxis(jnp.stack(parts, axis=0), 0, -1)
+
+
+def _stack_matrix(parts) -> Array:
+    """Nine row-major entries -> (..., 3, 3), as `_stack_last`."""
+    M = jnp.stack(parts, axis=0)
+    return jnp.moveaxis(M.reshape((3, 3) + M.shape[1:]), (0, 1), (-2, -1))
+
+
+def _exp_parts(x: Array, y: Array, z: Array) -> tuple[Array, Array, Array, Array]:
+    """`_exp` on the components of ``v``: (w, x, y, z) of the quaternion."""
+    theta2 = x * x + y * y + z * z
     small = theta2 < _SMALL_SQ
     # double-where: the exact branch sees theta = 1 in the small-angle region so
-    # sin(theta/2)/theta (0/0 at theta = 0) never enters the gradient.
-    th = jnp.where(small, 1.0, theta)
+    # sin(theta/2)/theta (0/0 at theta = 0) and sqrt'(0) never enter the gradient.
+    th = jnp.sqrt(jnp.where(small, 1.0, theta2))
     w = jnp.where(small, 1 - theta2 / 8 + theta2 * theta2 / 384, jnp.cos(th / 2))
     # sin(theta/2)/theta = 1/2 - theta^2/48 + theta^4/3840 - ...
     k = jnp.where(small, 0.5 - theta2 / 48 + theta2 * theta2 / 3840, jnp.sin(th / 2) / th)
-    return jnp.concatenate([w[..., None], k[..., None] * v], axis=-1)
+    return w, k * x, k * y, k * z
+
+
+def _exp(v: Array) -> Array:
+    return _stack_last(_exp_parts(v[..., 0], v[..., 1], v[..., 2]))
+
+
+def _q2m_parts(w: Array, x: Array, y: Array, z: Array) -> tuple[Array, ...]:
+    """`_q2m` on the components of ``q`` (normalised here): the nine entries, row-major."""
+    n2 = w * w + x * x + y * y + z * z
+    pos = n2 > 0
+    inv = jnp.where(pos, 1.0 / jnp.where(pos, n2, 1.0), 1.0)  # 2 / |q|^2 below, as 2 q q^T / |q|^2
+    two = 2 * inv
+    xx, yy, zz = x * x * two, y * y * two, z * z * two
+    xy, xz, yz = x * y * two, x * z * two, y * z * two
+    wx, wy, wz = w * x * two, w * y * two, w * z * two
+    return (1 - (yy + zz), xy - wz, xz + wy, xy + wz, 1 - (xx + zz), yz - wx, xz - wy, yz + wx, 1 - (xx + yy))
 
 
 def _log(q: Array) -> Array:
@@ -285,10 +318,16 @@ def _q2e(q: Array, axes: tuple[int, int, int]) -> Array:
     and the last angle c is set to 0, the split `matrix_to_euler` documents. Scale-free:
     the quaternion need not be normalised.
     """
+    return _stack_last(_q2e_parts(q[..., 0], q[..., 1], q[..., 2], q[..., 3], axes))
+
+
+def _q2e_parts(w: Array, qx: Array, qy: Array, qz: Array, axes: tuple[int, int, int]) -> tuple[Array, Array, Array]:
+    """`_q2e` on the components of ``q``: the angles (a, b, c) as three arrays."""
     i, j, k = axes
     e1, e2, e3 = k, j, i
     s = float((e1 - e2) * (e2 - e3) * (e3 - e1) // 2)
-    w, q1, q2, q3 = q[..., 0], q[..., 1 + e1], q[..., 1 + e2], q[..., 1 + e3]
+    comps = (w, qx, qy, qz)
+    q1, q2, q3 = comps[1 + e1], comps[1 + e2], comps[1 + e3]
     a_, b_, c_, d_ = w - q2, q1 + s * q3, q2 + w, s * q3 - q1
     ab2, cd2 = a_ * a_ + b_ * b_, c_ * c_ + d_ * d_
     p2 = ab2 * cd2
@@ -301,11 +340,11 @@ def _q2e(q: Array, axes: tuple[int, int, int]) -> Array:
     half_sum = _atan2(b_, jnp.where(ab0, 1.0, a_))
     half_diff = _atan2(d_, jnp.where(cd0, 1.0, c_))
     total = ab2 + cd2
-    gimbal = 2 * prod <= 64 * jnp.finfo(q.dtype).eps * total
+    gimbal = 2 * prod <= 64 * jnp.finfo(w.dtype).eps * total
     up = cd2 > ab2  # b = +pi/2 side: only the half difference is defined
     first = jnp.where(gimbal, 2 * jnp.where(up, half_diff, half_sum), half_sum + half_diff)
     last = jnp.where(gimbal, 0.0, half_sum - half_diff)
-    return jnp.stack([_wrap_pi(s * first), mid, _wrap_pi(last)], axis=-1)
+    return _wrap_pi(s * first), mid, _wrap_pi(last)
 
 
 def _euler_to_rad(angles: Array, degrees: bool) -> Array:
@@ -346,7 +385,7 @@ def _m2e(R: Array, axes: tuple[int, int, int]) -> Array:
     yc, xc = s * mji, mjj
     zero_c = (yc == 0) & (xc == 0)
     c = _atan2(yc, jnp.where(zero_c, 1.0, xc))
-    return jnp.stack([a, b, c], axis=-1)
+    return _stack_last((a, b, c))
 
 
 # ----------------------------------------------------------------------------- public

@@ -79,14 +79,17 @@ def _check_output(output) -> str:
 
 
 def _from_expmap(v: Array, kind: str, order: str) -> Array:
+    """(..., 3) exp-maps -> ``kind``, computed on the separate components (`_stack_last`)."""
     if kind == "expmap":
         return v
-    q = _rot._exp(v)
+    w, x, y, z = _rot._exp_parts(v[..., 0], v[..., 1], v[..., 2])  # |q| = 1
     if kind == "quat":
-        return _rot._canonical(q)  # |q| = 1 already: cos^2 + (sin theta/2 / theta)^2 theta^2
+        sign = jnp.where(w < 0, -1.0, 1.0)  # w >= 0, as `matrix_to_quat_wxyz`
+        return _rot._stack_last((sign * w, sign * x, sign * y, sign * z))
     if kind == "euler":
-        return jnp.rad2deg(_rot._q2e(q, _rot._parse_order(order, "synthesize_batch")))
-    return _rot._q2m(q)
+        angles = _rot._q2e_parts(w, x, y, z, _rot._parse_order(order, "synthesize_batch"))
+        return _rot._stack_last(tuple(jnp.rad2deg(a) for a in angles))
+    return _rot._stack_matrix(_rot._q2m_parts(w, x, y, z))
 
 
 def _from_matrix(R: Array, kind: str, order: str) -> Array:
@@ -158,20 +161,27 @@ def _one_path(model: LocomotionModel, main, kind: str, cleanup: bool):
         eye = jnp.eye(3, dtype=full.dtype)
         # the clean-up's forward kinematics reach the toes only: trunk and arms as identity
         given = tuple(
-            _rot.expmap_to_matrix(x) if k < _LEGS else jnp.broadcast_to(eye, x.shape[:-1] + (3, 3))
+            _from_expmap(x, "matrix", "") if k < _LEGS else jnp.broadcast_to(eye, x.shape[:-1] + (3, 3))
             for k, x in enumerate(v)
         )
         full, pelvis_R, cleaned = clean_chain_rotations(model.skeleton, model.spec, model.fps, full, pelvis_R, given)
         mats[:_LEGS] = cleaned[:_LEGS]
     if kind == "positions":
-        R = tuple(m if m is not None else _rot._q2m(_rot._exp(x)) for m, x in zip(mats, v))
+        R = tuple(m if m is not None else _from_expmap(x, "matrix", "") for m, x in zip(mats, v))
         pelvis, chains = _positions(model.skeleton, model.spec, full, pelvis_R, R)
         return full, pelvis, chains
     pelvis = _from_matrix(pelvis_R, kind, orders[0])
-    chains = tuple(
-        _convert(m if m is not None else x, kind, o, m is not None) for m, x, o in zip(mats, v, orders[1:])
-    )
-    return full, pelvis, chains
+    chains = [None if m is None else _convert(m, kind, o, True) for m, o in zip(mats, orders[1:])]
+    # the chains still exp-maps are converted as one array (their joints side by side):
+    # one pass over the cascade's output, where five slices of it took twice as long
+    rest = [k for k, m in enumerate(mats) if m is None]
+    if rest:
+        sizes = [v[k].shape[1] for k in rest]
+        x = jnp.concatenate([v[k] for k in rest], axis=1)
+        y = _convert(x, kind, tuple(o for k in rest for o in orders[1 + k]), False)
+        for k, a, b in zip(rest, np.cumsum([0] + sizes[:-1]), np.cumsum(sizes)):
+            chains[k] = y[:, a:b]
+    return full, pelvis, tuple(chains)
 
 
 def _local_batch(model, paths, kind, cleanup, chunk):
