@@ -1,44 +1,65 @@
-"""Synthesis throughput of the full body, in character-frames per second.
+"""Synthesis throughput of the full body, in character-frames per second, per output kind.
 
-locojax: ``synthesize_batch(model, paths, dtype=float32)`` with the pretrained model: one
-jitted, vmapped call that runs the oscillator (zig-zag), the heading from the path
-tangent, the stride-phase features (an FFT over each whole path), PS, the five chains as
-one cascade (``chain_cascade``) and every joint's exp-map -> Euler angles, for batches of
-B paths of 10 s (1200 frames at 120 Hz); batches above ``--chunk`` use its ``chunk``
-argument to stay within memory.
+locojax: ``synthesize_batch(model, paths, output=KIND, dtype=float32)`` with the pretrained
+model: one jitted call that runs the gait generator (zig-zag, stride phase), the heading
+from the path tangent, PS, the five chains as one cascade (``chain_cascade``), the
+foot-plant clean-up on the legs (``cleanup``) and one conversion of every joint rotation
+into KIND, for batches of B paths of 10 s (1200 frames at 120 Hz); batches above
+``--chunk`` use its ``chunk`` argument (paths per chunk and device) to bound memory.
 
-Peer: the same maths in numpy, vectorised over the batch and over time wherever there is
-no recursion: the heading (central differences, hold, unwrap), the stride-phase FFT, the
-phase features, every input product and output map, and all the rotation conversions
-(Rodrigues, yaw, matrix -> Euler) run on whole (batch, time, ...) arrays; only the state
-recursions (oscillator, PS, the chain cascade: x_{t+1} = A x_t + B w_t) loop over time,
-each step one matrix product for the whole batch. It runs in the same dtype as locojax
-(float32) and in the same chunks. Before timing, it is checked against
-``synthesize_batch`` in float64 on a few paths (max deviation printed).
+Reference: the bare rollout of the same size, the five-chain cascade alone
+(``locojax.simulate`` of ``chain_cascade``, vmapped, random inputs, the same chunks), in
+the same process, so every ratio is taken within one run on the same load.
 
-Threads: the process is pinned with ``os.sched_setaffinity`` to ``--cores`` (default CPU
-0) before numpy and jax start, OpenBLAS gets one thread per pinned core, and on one core
-XLA's Eigen pool is off (``--xla_cpu_multi_thread_eigen=false``): both sides use the same
-core(s).
+Tables, in one run:
 
-    python benchmarks/synthesis.py [--batches 1 64 1024 8192] [--chunk 128] [--cores 0]
+1. Output kinds at ``--kinds-batch`` paths on one device, with and without the clean-up:
+   char-frames/s and the ratio to the bare rollout.
+2. Euler output with the clean-up at each of ``--batches``, on one and on all
+   ``--devices`` (forced host devices on a CPU: ``--xla_force_host_platform_device_count``,
+   set here before JAX starts), with the bare rollout at each size.
+3. Memory: XLA's compiled temporary buffers per character-frame (chunked and not), and
+   the peak RSS of a fresh process that synthesises ``--memory-batch`` paths chunked.
 
-Warm times are medians of runs interleaved between the two sides; compile time is the
-first call minus the warm median; peak RSS is the process's so far (batches run in
-increasing size). float32 runs with x64 disabled, so every intermediate is float32.
+Threads: the process is pinned with ``os.sched_setaffinity`` to ``--cores`` (default: all
+CPUs) before numpy and jax start, and XLA's Eigen pool is off
+(``--xla_cpu_multi_thread_eigen=false``), so one device runs on one core and two forced
+devices on two.
+
+    python benchmarks/synthesis.py [--batches 1 64 1024 8192] [--kinds-batch 1024] [--devices 2]
+
+Warm times are medians of interleaved runs (locojax kind, bare); compile time is the first
+call minus the warm median. float32 runs with x64 disabled. ``--peer`` adds the vectorised
+numpy peer at the batch sizes of table 2 where it supports the model.
 """
 
 import os
+import sys
 
 import _bench
 
-CORES = _bench.pin(_bench.cores_arg())
-if len(CORES) == 1:
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
+CORES = _bench.pin(_bench.cores_arg("all"))
+
+
+def _flag_arg(name, default):
+    for i, a in enumerate(sys.argv):
+        if a == name and i + 1 < len(sys.argv):
+            return sys.argv[i + 1]
+    return default
+
+
+if "--memory-probe" not in sys.argv:
+    _n_dev = int(_flag_arg("--devices", "2"))
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_n_dev}"
+    ).strip()
+os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import resource  # noqa: E402
 import statistics  # noqa: E402
+import subprocess  # noqa: E402
 import time  # noqa: E402
 
 import equinox as eqx  # noqa: E402
@@ -48,7 +69,14 @@ import numpy as np  # noqa: E402
 
 import locojax  # noqa: E402
 from locojax import simulate  # noqa: E402
-from locojax.locomotion import chain_cascade, euler_orders, load_pretrained, path_from_spec, synthesize_batch  # noqa: E402
+from locojax.locomotion import (  # noqa: E402
+    OUTPUT_KINDS,
+    chain_cascade,
+    euler_orders,
+    load_pretrained,
+    path_from_spec,
+    synthesize_batch,
+)
 from locojax.locomotion._paths import STRIDE_BAND_HZ  # noqa: E402
 
 AXIS = {"X": 0, "Y": 1, "Z": 2}
@@ -219,117 +247,198 @@ def angle_diff(a, b):
 # ----------------------------------------------------------------------------- timing
 
 
-def time_batch(model, M32, paths, chunk, repeats, budget_s):
-    """locojax and numpy on the same ``paths``, warm runs interleaved.
-
-    Returns (locojax first call s, locojax warm times, numpy first call s, numpy warm times).
-    """
-    p = jnp.asarray(paths, jnp.float32)
-    p_np = np.asarray(paths, np.float32)
-    t0 = time.perf_counter()
-    jax.block_until_ready(synthesize_batch(model, p, dtype=jnp.float32, chunk=chunk))
-    lj_first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    numpy_synthesize(M32, p_np, chunk)
-    np_first = time.perf_counter() - t0
-    lj, nps = [], []
-    start = time.perf_counter()
-    while len(lj) < repeats and (len(lj) < 2 or time.perf_counter() - start < budget_s):
-        t0 = time.perf_counter()
-        out = synthesize_batch(model, p, dtype=jnp.float32, chunk=chunk)
-        jax.block_until_ready(out)
-        lj.append(time.perf_counter() - t0)
-        del out
-        t0 = time.perf_counter()
-        out = numpy_synthesize(M32, p_np, chunk)
-        nps.append(time.perf_counter() - t0)
-        del out
-    return lj_first, lj, np_first, nps
-
-
-def time_bare_rollout(model, batch, frames, repeats):
-    """The 5-chain cascade alone (locojax.simulate), vmapped over ``batch`` inputs."""
+def bare_fn(model, chunk):
+    """The five-chain cascade alone (locojax.simulate), vmapped (``chunk`` at a time)."""
     cas = chain_cascade(model.chains, model.neck_columns, model.preset, 3 + 2 * model.preset.harmonics)
     cas = jax.tree_util.tree_map(lambda a: a.astype(jnp.float32) if eqx.is_inexact_array(a) else a, cas)
-    w = jnp.asarray(np.random.default_rng(0).standard_normal((batch, frames, cas.ninputs)), jnp.float32)
     x0 = jnp.zeros(cas.nstates, jnp.float32)
-    f = eqx.filter_jit(lambda c, w: jax.vmap(lambda wb: simulate(c, wb, x0))(w))
-    t0 = time.perf_counter()
-    jax.block_until_ready(f(cas, w))
-    first = time.perf_counter() - t0
-    warm = []
-    for _ in range(repeats):
+
+    @jax.jit
+    def run(w):
+        one = lambda wb: simulate(cas, wb, x0)  # noqa: E731
+        return jax.vmap(one)(w) if chunk is None else jax.lax.map(one, w, batch_size=chunk)
+
+    return run, cas.ninputs
+
+
+def timed(fns: dict, repeats: int, budget: float) -> dict:
+    """First call and warm runs of each zero-argument callable, warm runs interleaved."""
+    first = {}
+    for k, f in fns.items():
         t0 = time.perf_counter()
-        jax.block_until_ready(f(cas, w))
-        warm.append(time.perf_counter() - t0)
-    return first, warm
+        jax.block_until_ready(f())
+        first[k] = time.perf_counter() - t0
+    warm = {k: [] for k in fns}
+    start = time.perf_counter()
+    while min(len(v) for v in warm.values()) < repeats and (
+        min(len(v) for v in warm.values()) < 2 or time.perf_counter() - start < budget
+    ):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            out = f()
+            jax.block_until_ready(out)
+            warm[k].append(time.perf_counter() - t0)
+            del out
+    return {k: (first[k], statistics.median(warm[k]), len(warm[k])) for k in fns}
+
+
+def temp_bytes(model, paths, kind, chunk) -> tuple[int, int]:
+    """XLA's temporary and output buffer sizes of the compiled batch call (one device)."""
+    from locojax.locomotion._batch import _batch_jit
+
+    cast = jax.tree_util.tree_map(lambda a: a.astype(jnp.float32) if eqx.is_inexact_array(a) else a, model)
+    params, static = eqx.partition(cast, eqx.is_array)
+    f = jax.jit(lambda p, x: _batch_jit(eqx.combine(p, static), x, kind, True, chunk, None))
+    m = f.lower(params, jnp.asarray(paths, jnp.float32)).compile().memory_analysis()
+    return int(m.temp_size_in_bytes), int(m.output_size_in_bytes)
+
+
+def memory_probe(B: int, frames: int, kind: str, chunk: int) -> None:
+    """Run in a fresh process: one chunked synthesis, print peak RSS as JSON."""
+    model = load_pretrained()
+    base = rss_gib()
+    paths = make_paths(model, B, frames)
+    t0 = time.perf_counter()
+    res = synthesize_batch(model, paths, output=kind, chunk=chunk)
+    jax.block_until_ready(res)
+    took = time.perf_counter() - t0
+    out_b = sum(a.nbytes for a in jax.tree_util.tree_leaves(res))
+    print(json.dumps({"peak_rss_gib": rss_gib(), "rss_before_gib": base, "output_gib": out_b / 2**30, "seconds": took}))
+
+
+def fmt(x) -> str:
+    return f"{x:.3g}"
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024, 8192])
+    ap.add_argument("--kinds-batch", type=int, default=1024, help="batch of the output-kind table")
     ap.add_argument("--frames", type=int, default=1200, help="frames per path (1200 = 10 s at 120 Hz)")
-    ap.add_argument("--chunk", type=int, default=128, help="chunk (paths) for batches larger than this, both sides")
-    ap.add_argument("--repeats", type=int, default=5, help="warm runs per batch and side (at most)")
-    ap.add_argument("--budget", type=float, default=60.0, help="seconds of warm runs per batch (at least 2 rounds)")
-    ap.add_argument("--cores", default="0", help="CPU ids to pin to, comma list, or 'all' (default 0)")
+    ap.add_argument("--chunk", type=int, default=128, help="paths per chunk and device for batches larger than this")
+    ap.add_argument("--devices", type=int, default=2, help="forced host devices (CPU) for the multi-device rows")
+    ap.add_argument("--repeats", type=int, default=3, help="warm runs per row (at most)")
+    ap.add_argument("--budget", type=float, default=30.0, help="seconds of warm runs per row (at least 2 rounds)")
+    ap.add_argument("--memory-batch", type=int, default=8192, help="paths of the fresh-process memory probe (0: skip)")
+    ap.add_argument("--cores", default="all", help="CPU ids to pin to, comma list, or 'all' (default)")
+    ap.add_argument("--peer", action="store_true", help="also time the numpy peer (table 2, one device)")
+    ap.add_argument("--memory-probe", nargs=4, metavar=("B", "FRAMES", "KIND", "CHUNK"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.memory_probe:
+        B, frames, kind, chunk = args.memory_probe
+        return memory_probe(int(B), int(frames), kind, int(chunk))
 
+    devs = jax.local_devices()
     print(
         _bench.header(
-            "Full-body synthesis throughput: locojax synthesize_batch beside vectorised numpy, float32",
+            "Full-body synthesis throughput: locojax synthesize_batch per output kind against the bare cascade rollout, float32",
             ["jax", "jaxlib", "equinox", "numpy"],
-            [f"locojax {locojax.__version__}, jax devices {jax.devices()}",
-             "numpy peer: batch- and time-vectorised except the three state recursions; same dtype, chunks and core(s)"],
+            [f"locojax {locojax.__version__}, backend {jax.default_backend()}, devices {devs}"],
         )
     )
-
-    # -- correctness: numpy == synthesize_batch in float64 on a few paths
-    with jax.enable_x64(True):
-        model64 = load_pretrained()
-        paths = make_paths(model64, max(max(args.batches), 4), args.frames)
-        check = paths[np.linspace(0, paths.shape[0] - 1, 4).round().astype(int)]
-        ref = jax.tree_util.tree_map(np.asarray, synthesize_batch(model64, check, dtype=jnp.float64))
-        M64 = numpy_model(model64, np.float64)
-        M32 = numpy_model(model64, np.float32)
-    full, pelvis, chains = numpy_batch(M64, check)
-    dev = {
-        "path m": np.abs(full - ref[0]).max(),
-        "pelvis deg": angle_diff(pelvis, ref[1]).max(),
-        "chains deg": max(angle_diff(c, r).max() for c, r in zip(chains, ref[2])),
-    }
-    print(f"\n# numpy vs synthesize_batch (float64, {check.shape[0]} paths of {args.frames} frames), max |difference|: "
-          + ", ".join(f"{k} {v:.2e}" for k, v in dev.items()))
-    if max(dev.values()) > 1e-6:
-        raise SystemExit("numpy peer and synthesize_batch disagree: the comparison would not be honest")
-
     model = load_pretrained()  # x64 off: float32 end to end
-    _, _, chains32 = numpy_batch(M32, check.astype(np.float32))
-    out32 = jax.tree_util.tree_map(np.asarray, synthesize_batch(model, check, dtype=jnp.float32))
-    print("# float32 vs the float64 reference, chains max |difference| deg: "
-          f"locojax {max(angle_diff(a, r).max() for a, r in zip(out32[2], ref[2])):.2e}, "
-          f"numpy {max(angle_diff(a, r).max() for a, r in zip(chains32, ref[2])):.2e}")
+    T = args.frames
+    n_max = max(max(args.batches), args.kinds_batch)
+    paths = make_paths(model, n_max, T)
+    rng = np.random.default_rng(0)
 
-    print(f"\n## Full-body synthesis, {args.frames} frames per path (char-frames/s; warm medians, interleaved)\n")
-    print("| batch | chunk | locojax compile s | locojax first s | locojax warm s (runs) | locojax char-frames/s | "
-          "numpy warm s (runs) | numpy char-frames/s | locojax / numpy | peak RSS GiB |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    n_all = paths.shape[0]
+    def pick(B):
+        return paths[np.linspace(0, paths.shape[0] - 1, B).round().astype(int)]  # spread of arc angles
+
+    def chunk_for(B, n_dev=1):
+        return args.chunk if B > args.chunk * n_dev else None
+
+    # -- table 1: output kinds
+    B = args.kinds_batch
+    sel, chunk = jnp.asarray(pick(B), jnp.float32), chunk_for(B)
+    bare, width = bare_fn(model, chunk)
+    w = jnp.asarray(rng.standard_normal((B, T, width)), jnp.float32)
+    fns = {"bare": lambda: bare(w)}
+    for cleanup in (False, True):
+        for kind in OUTPUT_KINDS:
+            fns[(kind, cleanup)] = lambda k=kind, c=cleanup: synthesize_batch(
+                model, sel, output=k, cleanup=c, chunk=chunk, devices=devs[:1]
+            )
+    res = timed(fns, args.repeats, args.budget)
+    bare_rate = B * T / res["bare"][1]
+    print(f"\n## 1. Output kinds, batch {B} x {T} frames, one device, chunk {chunk or '-'} "
+          "(char-frames/s; warm medians, interleaved)\n")
+    print("| output | clean-up | compile s | warm s (runs) | char-frames/s | / bare rollout |")
+    print("|---|---|---|---|---|---|")
+    f, m, n = res["bare"]
+    print(f"| bare cascade rollout | - | {max(f - m, 0):.1f} | {m:.3g} ({n}) | {fmt(bare_rate)} | 1.00 |")
+    for cleanup in (False, True):
+        for kind in OUTPUT_KINDS:
+            f, m, n = res[(kind, cleanup)]
+            rate = B * T / m
+            print(f"| {kind} | {'yes' if cleanup else 'no'} | {max(f - m, 0):.1f} | {m:.3g} ({n}) | {fmt(rate)} | "
+                  f"{rate / bare_rate:.2f} |", flush=True)
+    del fns, res
+
+    # -- table 2: batch sizes, one and all devices
+    peer = None
+    if args.peer:
+        try:
+            with jax.enable_x64(True):
+                peer = numpy_model(load_pretrained(), np.float32)
+        except SystemExit as e:
+            print(f"\n# numpy peer skipped: {e}")
+    nd = len(devs)
+    print(f"\n## 2. Euler angles (BVH orders) with the clean-up, {T} frames per path: one device against {nd} "
+          "(char-frames/s; warm medians, interleaved)\n")
+    cols = "| batch | chunk per device | bare rollout char-frames/s | 1 device compile s | 1 device char-frames/s | / bare |"
+    cols += f" {nd} devices compile s | {nd} devices char-frames/s | {nd} / 1 devices |"
+    if peer is not None:
+        cols += " numpy char-frames/s |"
+    print(cols)
+    print("|---" * (cols.count("|") - 1) + "|")
     for B in args.batches:
-        sel = paths[np.linspace(0, n_all - 1, B).round().astype(int)]  # spread of arc angles
-        chunk = args.chunk if B > args.chunk else None
-        lj_first, lj, np_first, nps = time_batch(model, M32, sel, chunk, args.repeats, args.budget)
-        lm, nm = statistics.median(lj), statistics.median(nps)
-        lr, nr = B * args.frames / lm, B * args.frames / nm
-        print(
-            f"| {B} | {chunk or '-'} | {max(lj_first - lm, 0.0):.1f} | {lj_first:.3g} | {lm:.4g} ({len(lj)}) | {lr:.3g} | "
-            f"{nm:.4g} ({len(nps)}) | {nr:.3g} | {lr / nr:.2f}x | {rss_gib():.2f} |",
-            flush=True,
-        )
-    first, warm = time_bare_rollout(model, 64, args.frames, args.repeats)
-    med = statistics.median(warm)
-    print(f"\n# bare 5-chain cascade rollout (locojax.simulate, vmapped), float32, batch 64: "
-          f"{64 * args.frames / med:.3g} char-frames/s (warm median of {len(warm)}, first call {first:.2f} s)")
+        sel = jnp.asarray(pick(B), jnp.float32)
+        c1, cn = chunk_for(B), chunk_for(B, nd)
+        bare, width = bare_fn(model, c1)
+        w = jnp.asarray(rng.standard_normal((B, T, width)), jnp.float32)
+        fns = {
+            "bare": lambda: bare(w),
+            "one": lambda: synthesize_batch(model, sel, chunk=c1, devices=devs[:1]),
+        }
+        if nd > 1 and B >= nd:
+            fns["all"] = lambda: synthesize_batch(model, sel, chunk=cn, devices=devs)
+        if peer is not None:
+            p_np = np.asarray(sel)
+            fns["numpy"] = lambda: numpy_synthesize(peer, p_np, c1)
+        res = timed(fns, args.repeats, args.budget)
+        rb, (f1, m1, _) = B * T / res["bare"][1], res["one"]
+        row = f"| {B} | {c1 or '-'} | {fmt(rb)} | {max(f1 - m1, 0):.1f} | {fmt(B * T / m1)} | {B * T / m1 / rb:.2f} |"
+        if "all" in res:
+            fa, ma, _ = res["all"]
+            row += f" {max(fa - ma, 0):.1f} | {fmt(B * T / ma)} | {m1 / ma:.2f}x |"
+        else:
+            row += " - | - | - |"
+        if peer is not None:
+            row += f" {fmt(B * T / res['numpy'][1])} |"
+        print(row + f" peak RSS so far {rss_gib():.2f} GiB", flush=True)
+        del fns, res, w
+
+    # -- table 3: memory
+    print("\n## 3. Memory (float32, Euler output, clean-up; XLA's buffer assignment of the compiled call)\n")
+    print("| paths in the call | chunk | temporaries MiB | temporaries per char-frame KiB | outputs per char-frame B |")
+    print("|---|---|---|---|---|")
+    for B, chunk in ((64, None), (512, 128)):
+        tmp, outb = temp_bytes(model, pick(B), "euler", chunk)
+        live = (chunk or B) * T
+        print(f"| {B} | {chunk or '-'} | {tmp / 2**20:.0f} | {tmp / live / 1024:.2f} (per live char-frame) | "
+              f"{outb / (B * T):.0f} |")
+    if args.memory_batch:
+        cmd = [sys.executable, __file__, "--cores", args.cores, "--memory-probe", str(args.memory_batch), str(T),
+               "euler", str(args.chunk)]
+        out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        try:
+            probe = json.loads(out.stdout.strip().splitlines()[-1])
+            print(f"\n# fresh process, {args.memory_batch} paths x {T} frames, euler, chunk {args.chunk}, one device: "
+                  f"peak RSS {probe['peak_rss_gib']:.2f} GiB (after import and model load {probe['rss_before_gib']:.2f}; "
+                  f"outputs {probe['output_gib']:.2f} GiB), {probe['seconds']:.1f} s with compile")
+        except (IndexError, ValueError, KeyError):
+            print(f"\n# memory probe failed: {(out.stdout + out.stderr)[-2000:]}")
     print(f"# load avg at end {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 
