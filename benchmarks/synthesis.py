@@ -293,17 +293,24 @@ def temp_bytes(model, paths, kind, chunk) -> tuple[int, int]:
     return int(m.temp_size_in_bytes), int(m.output_size_in_bytes)
 
 
+def hwm_gib() -> float:
+    """This process's peak RSS (VmHWM: unlike ru_maxrss, not inherited from the parent)."""
+    with open("/proc/self/status") as f:
+        kib = next(int(ln.split()[1]) for ln in f if ln.startswith("VmHWM:"))
+    return kib / 2**20
+
+
 def memory_probe(B: int, frames: int, kind: str, chunk: int) -> None:
     """Run in a fresh process: one chunked synthesis, print peak RSS as JSON."""
     model = load_pretrained()
-    base = rss_gib()
+    base = hwm_gib()
     paths = make_paths(model, B, frames)
     t0 = time.perf_counter()
     res = synthesize_batch(model, paths, output=kind, chunk=chunk)
     jax.block_until_ready(res)
     took = time.perf_counter() - t0
     out_b = sum(a.nbytes for a in jax.tree_util.tree_leaves(res))
-    print(json.dumps({"peak_rss_gib": rss_gib(), "rss_before_gib": base, "output_gib": out_b / 2**30, "seconds": took}))
+    print(json.dumps({"peak_rss_gib": hwm_gib(), "rss_before_gib": base, "output_gib": out_b / 2**30, "seconds": took}))
 
 
 def fmt(x) -> str:
@@ -417,7 +424,7 @@ def main(argv=None):
         if peer is not None:
             row += f" {fmt(B * T / res['numpy'][1])} |"
         print(row + f" peak RSS so far {rss_gib():.2f} GiB", flush=True)
-        del fns, res, w
+        del fns, res
 
     # -- table 3: memory
     print("\n## 3. Memory (float32, Euler output, clean-up; XLA's buffer assignment of the compiled call)\n")

@@ -262,8 +262,10 @@ def synthesize_batch(
 
     ``chunk`` (paths per chunk and device, default: all) bounds peak memory: the batch is
     processed ``chunk`` paths at a time (``lax.map`` over vmapped chunks) inside the same
-    call, with the same results. The intermediates take about 2.3 KiB per float32
-    character-frame unchunked (measured), so use e.g. ``chunk=128`` for thousands of paths.
+    call, with the same results. XLA's temporaries take about 3.5 KiB per live float32
+    character-frame (measured), and the Euler output 288 B per character-frame, so use
+    e.g. ``chunk=128`` for thousands of paths (8192 paths of 10 s: 4.5 GiB peak RSS, of
+    which 2.6 GiB are the output).
 
     ``devices`` (default: every local device, ``jax.local_devices()``) runs data-parallel:
     the batch axis of a one-axis ``Mesh`` named ``"batch"`` (pass one, or a device list)
