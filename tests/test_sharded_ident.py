@@ -5,6 +5,7 @@ fixed when JAX starts.
 """
 
 import os
+import socket
 import subprocess
 import sys
 
@@ -85,3 +86,33 @@ def test_devices_needs_concrete_data():
     us, ys = _experiments(lengths=(200,))
     with pytest.raises(ValueError, match="devices= needs concrete data"):
         jax.jit(lambda u, y: po_moesp(u, y, order=2, horizon=4, devices=jax.devices()).model.A)(us[0], ys[0])
+
+
+_TWO_PROCESSES = """
+import sys, jax, numpy as np
+jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_cpu_collectives_implementation", "gloo")
+port, pid = sys.argv[1], int(sys.argv[2])
+jax.distributed.initialize(coordinator_address=f"localhost:{port}", num_processes=2, process_id=pid)
+sys.path.insert(0, "tests")
+from test_sharded_ident import _experiments
+from locojax import sharded_hankel_gram
+from locojax._ident._hankel import hankel_gram_host
+ws = [np.concatenate([u, y], axis=1) for u, y in zip(*_experiments())]
+G = sharded_hankel_gram(ws[pid::2], 4)  # process 0: experiments 0, 2; process 1: experiment 1
+ref = sum(hankel_gram_host(w, 4) for w in ws)
+assert np.abs(G - ref).max() <= 1e-6 * np.abs(ref).max()
+print("OK", pid)
+"""
+
+
+def test_two_processes_sum_their_experiments():
+    with socket.socket() as sock:
+        sock.bind(("localhost", 0))
+        port = sock.getsockname()[1]
+    env = dict(os.environ, PYTHONPATH=str(REPO), XLA_FLAGS="--xla_cpu_multi_thread_eigen=false")
+    procs = [subprocess.Popen([sys.executable, "-c", _TWO_PROCESSES, str(port), str(i)], cwd=REPO, env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for i in range(2)]
+    outs = [p.communicate(timeout=120)[0] for p in procs]
+    assert all(p.returncode == 0 for p in procs) and all(f"OK {i}" in o for i, o in enumerate(outs)), \
+        "\n".join(o[-2000:] for o in outs)

@@ -499,7 +499,7 @@ def po_moesp(
             one-axis ``Mesh`` named ``"batch"`` spreads the experiments over them, each
             device adding its experiments' Grams, and sums the devices' with ``psum``
             (`sharded_hankel_gram`): for data sets that do not fit one device. The rest
-            is the host factorisation. Needs concrete data.
+            is the host factorisation. Needs concrete data and a single process.
 
     Returns:
         :class:`PoMoespResult` with ``model``, ``x0`` (K, n), ``singular_values``,
@@ -578,6 +578,11 @@ def po_moesp(
         raise ValueError(f"po_moesp: x0_samples must be a positive integer or None, got {x0_samples!r}")
     if devices is not None and traced:
         raise ValueError("po_moesp: devices= needs concrete data (it shards them itself); drop it under jax.jit")
+    if devices is not None and jax.process_count() > 1:
+        raise ValueError(
+            "po_moesp: devices= works within one process (its channel scaling sees every experiment); "
+            "across jax.distributed processes sum the Gram with sharded_hankel_gram"
+        )
     if not traced:
         return _po_moesp_host(us, ys, su, sy, order, s, stable, max_radius, bool(feedthrough), x0_samples, devices)
     su, sy = jnp.asarray(su, jnp.float64), jnp.asarray(sy, jnp.float64)

@@ -24,9 +24,9 @@ def _mesh(devices) -> Mesh:
         if devices.axis_names != ("batch",):
             raise ValueError(f"devices: a Mesh must have the one axis ('batch',), got {devices.axis_names}")
         return devices
-    devs = jax.local_devices() if devices is None else list(devices)
+    devs = jax.devices() if devices is None else list(devices)
     if not devs:
-        raise ValueError("devices must name at least one device (or be None: all local devices)")
+        raise ValueError("devices must name at least one device (or be None: every device)")
     return Mesh(np.asarray(devs), ("batch",))
 
 
@@ -51,22 +51,35 @@ def sharded_hankel_gram(ws: Sequence, s: int, devices: Sequence[jax.Device] | Me
 
     The experiments are zero-padded to the bucket length of the longest (`bucket_length`),
     their count to a multiple of the device count (empty experiments of length 0 add
-    nothing) and sharded along a one-axis ``Mesh`` named ``"batch"`` (default: every local
-    device); each device sums its experiments' Grams and ``psum`` adds the devices'.
-    Rows ordered (block, channel), as `hankel_gram_host`. Float64 throughout. Returns the
-    Gram as a numpy array (every device holds the same sum).
+    nothing) and sharded along a one-axis ``Mesh`` named ``"batch"`` (default: every
+    device, ``jax.devices()``); each device sums its experiments' Grams and ``psum`` adds
+    the devices'. Rows ordered (block, channel), as `hankel_gram_host`. Float64
+    throughout. Returns the Gram as a numpy array (every device holds the same sum).
+
+    In a ``jax.distributed`` run (CPU hosts need
+    ``jax.config.update("jax_cpu_collectives_implementation", "gloo")``), every process
+    calls it with its own experiments, which stay on its own devices, and every process
+    gets the Gram of all of them; the mesh must then span every process's devices.
     """
     mesh = _mesh(devices)
     ws = [np.asarray(w, np.float64) for w in ws]
-    if not ws:
+    multi = jax.process_count() > 1
+    if not ws and not multi:
         raise ValueError("sharded_hankel_gram: needs at least one experiment")
-    q = ws[0].shape[1]
+    q = ws[0].shape[1] if ws else 0
     if any(w.ndim != 2 or w.shape[1] != q for w in ws):
         raise ValueError("sharded_hankel_gram: every experiment must be a (time, q) array with the same q")
     if any(w.shape[0] < 2 * s for w in ws):
         raise ValueError(f"sharded_hankel_gram: every experiment needs at least 2s = {2 * s} samples")
-    Tp = bucket_length(max(w.shape[0] for w in ws))
-    K = len(ws) + (-len(ws) % mesh.size)
+    count, longest = len(ws), max((w.shape[0] for w in ws), default=0)
+    if multi:  # every process pads to the same shapes
+        from jax.experimental import multihost_utils
+
+        agreed = np.asarray(multihost_utils.process_allgather(np.array([count, longest, q])))
+        count, longest, q = int(agreed[:, 0].max()), int(agreed[:, 1].max()), int(agreed[:, 2].max())
+    local_devices = [d for d in mesh.devices.flat if d.process_index == jax.process_index()]
+    K = count + (-count % len(local_devices))
+    Tp = bucket_length(longest)
     stacked = np.zeros((K, Tp, q))
     lengths = np.zeros(K, np.int32)
     for k, w in enumerate(ws):
@@ -74,6 +87,10 @@ def sharded_hankel_gram(ws: Sequence, s: int, devices: Sequence[jax.Device] | Me
         lengths[k] = w.shape[0]
     with jax.enable_x64(True):
         sharding = NamedSharding(mesh, P("batch"))
-        w = jax.device_put(stacked, sharding)
-        n = jax.device_put(lengths, sharding)
-        return np.asarray(_gram_psum(w, n, int(s), mesh))
+        if multi:
+            w = jax.make_array_from_process_local_data(sharding, stacked)
+            n = jax.make_array_from_process_local_data(sharding, lengths)
+        else:
+            w, n = jax.device_put(stacked, sharding), jax.device_put(lengths, sharding)
+        G = _gram_psum(w, n, int(s), mesh)
+        return np.asarray(G.addressable_data(0))
