@@ -33,17 +33,17 @@ CORES = _bench.pin(_bench.cores_arg())
 if len(CORES) == 1:
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
-import argparse  # noqa: E402
-import pathlib  # noqa: E402
+import argparse
+import pathlib
 
-import equinox as eqx  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
 
-from locojax import io  # noqa: E402
-from locojax._datasets import cmu_data_dir  # noqa: E402
-from locojax.locomotion import LocomotionModel, load_pretrained, path_from_spec, synthesize  # noqa: E402
-from locojax.locomotion import _metrics  # noqa: E402
+from locojax import io
+from locojax._datasets import cmu_data_dir
+from locojax.locomotion import LocomotionModel, load_pretrained, path_from_spec, synthesize
+from locojax.locomotion import _metrics
 
 S_CURVE = "line 2; arc 2 120; line 2; arc 2 -120; line 2"
 STRAIGHT_RATE = 0.1  # rad/s
@@ -75,7 +75,7 @@ def upright(model, degrees):
 
 def row(label, motion):
     (s, l, r), nl, nr = tilts(motion)
-    f = lambda v: "-" if np.isnan(v) else f"{v:+.2f}"  # noqa: E731
+    f = lambda v: "-" if np.isnan(v) else f"{v:+.2f}"
     print(f"| {label} | {f(s)} | {f(l)} ({nl}) | {f(r)} ({nr}) | {f(l)} / {f(-r)} | {f(l - s)} / {f(s - r)} |", flush=True)
     return s, l, r
 
@@ -106,7 +106,7 @@ def loo(data, held_out):
             r = evaluate(m, [motions[held]])
             syn = r["trials"][0]["synthesis"]
             (_, l, rr), _, _ = tilts(synthesize(m, curve))
-            f = lambda v: "-" if v is None else f"{v:.2f}"  # noqa: E731
+            f = lambda v: "-" if v is None else f"{v:.2f}"
             print(f"| {held} | {label} | {s:+.2f} | {r['mean_vaf']:.1f} | {r['chains']['S3']:.1f} | "
                   f"{f(syn['lean_into_turns'])} ({f(syn['lean_into_turns_recorded'])}) | {l:+.2f} / {-rr:+.2f} |", flush=True)
 

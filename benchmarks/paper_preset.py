@@ -26,19 +26,16 @@ CORES = _bench.pin(_bench.cores_arg())
 if len(CORES) == 1:
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
-import argparse  # noqa: E402
-import dataclasses  # noqa: E402
-import functools  # noqa: E402
+import argparse
+import dataclasses
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-import locojax._stability as _stability  # noqa: E402
-from locojax import io  # noqa: E402
-from locojax._datasets import cmu_data_dir, subject_07  # noqa: E402
-from locojax.locomotion import PRESETS, evaluate, identify_locomotion  # noqa: E402
-from locojax.locomotion._evaluate import chain_vaf  # noqa: E402
-from locojax.locomotion._features import path_features, ps_input, ps_target  # noqa: E402
-from locojax.locomotion._identify import trial_signals  # noqa: E402
+import locojax._stability as _stability
+from locojax import io
+from locojax._datasets import cmu_data_dir, subject_07
+from locojax.locomotion import PRESETS, evaluate, identify_locomotion
+from locojax.locomotion import chain_vaf, path_features, ps_input, ps_target, trial_signals
 
 _STABLE_LSTSQ = _stability.stable_lstsq  # po_moesp looks it up here at call time
 PROJECTIONS = []

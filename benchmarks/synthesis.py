@@ -1,50 +1,65 @@
-"""Synthesis throughput of the full body, in character-frames per second.
+"""Synthesis throughput of the full body, in character-frames per second, per output kind.
 
-locojax: ``synthesize_batch(model, paths, dtype=float32)`` with the pretrained model: one
-jitted, vmapped call that runs the heading from the path tangent, the gait generator
-(speed from the path, cadence law f(v) = f_ref (v / v_ref)^b, stride phase integrated
-from it, the harmonic zig-zag W [1, dv, z, dv z]), the path features [z, v z, v,
-clipped lateral acceleration], PS, the five chains as one cascade (``chain_cascade``)
-and every joint's exp-map -> Euler angles, for batches of B paths of 10 s (1200 frames
-at 120 Hz); batches above ``--chunk`` use its ``chunk`` argument to stay within memory.
-It is timed with the foot-plant clean-up off (``cleanup=False``, the maths the peer
-implements) and, in a locojax-only column, on (the default).
+locojax: ``synthesize_batch(model, paths, output=KIND, dtype=float32)`` with the pretrained
+model: one jitted call that runs the gait generator (zig-zag, stride phase), the heading
+from the path tangent, PS, the five chains as one cascade (``chain_cascade``), the
+foot-plant clean-up on the legs (``cleanup``) and one conversion of every joint rotation
+into KIND, for batches of B paths of 10 s (1200 frames at 120 Hz); batches above
+``--chunk`` use its ``chunk`` argument (paths per chunk and device) to bound memory.
 
-Peer: the same maths in numpy, vectorised over the batch and over time wherever there is
-no recursion: the heading (central differences, hold, unwrap), speed and turn rate, the
-stride phase (a cumulative sum of the cadence law's increments), the harmonics, the
-zig-zag and the path features, every input product and output map, and all the
-rotation conversions (Rodrigues, yaw, matrix -> Euler) run on whole (batch, time, ...)
-arrays; only the two state recursions (PS and the chain cascade: x_{t+1} = A x_t + B w_t)
-loop over time, each step one matrix product for the whole batch. The cascade's
-matrices come from locojax's ``chain_cascade`` (built once per model, not timed). It
-runs in the same dtype as locojax (float32) and in the same chunks. Before timing, it is
-checked against ``synthesize_batch(..., cleanup=False)`` in float64 on a few paths (max
-deviation printed).
+Reference: the bare rollout of the same size, the five-chain cascade alone
+(``locojax.simulate`` of ``chain_cascade``, vmapped, random inputs, the same chunks), in
+the same process, so every ratio is taken within one run on the same load.
 
-Threads: the process is pinned with ``os.sched_setaffinity`` to ``--cores`` (default CPU
-0) before numpy and jax start, OpenBLAS gets one thread per pinned core, and on one core
-XLA's Eigen pool is off (``--xla_cpu_multi_thread_eigen=false``): both sides use the same
-core(s).
+Tables, in one run:
 
-    python benchmarks/synthesis.py [--batches 1 64 1024 8192] [--chunk 128] [--cores 0]
+1. Output kinds at ``--kinds-batch`` paths on one device, with and without the clean-up:
+   char-frames/s and the ratio to the bare rollout.
+2. Euler output with the clean-up at each of ``--batches``, on one and on all
+   ``--devices`` (forced host devices on a CPU: ``--xla_force_host_platform_device_count``,
+   set here before JAX starts), with the bare rollout at each size.
+3. Memory: XLA's compiled temporary buffers per character-frame (chunked and not), and
+   the peak RSS of a fresh process that synthesises ``--memory-batch`` paths chunked.
 
-Warm times are medians of runs interleaved between the two sides; compile time is the
-first call minus the warm median; peak RSS is the process's so far (batches run in
-increasing size). float32 runs with x64 disabled, so every intermediate is float32.
+Threads: the process is pinned with ``os.sched_setaffinity`` to ``--cores`` (default: all
+CPUs) before numpy and jax start, and XLA's Eigen pool is off
+(``--xla_cpu_multi_thread_eigen=false``), so one device runs on one core and two forced
+devices on two.
+
+    python benchmarks/synthesis.py [--batches 1 64 1024 8192] [--kinds-batch 1024] [--devices 2]
+
+Warm times are medians of interleaved runs (locojax kind, bare); compile time is the first
+call minus the warm median. float32 runs with x64 disabled. ``--peer`` adds the vectorised
+numpy peer at the batch sizes of table 2 where it supports the model.
 """
 
 import os
+import sys
 
 import _bench
 
-CORES = _bench.pin(_bench.cores_arg())
-if len(CORES) == 1:
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
+CORES = _bench.pin(_bench.cores_arg("all"))
+
+
+def _flag_arg(name, default):
+    for i, a in enumerate(sys.argv):
+        if a == name and i + 1 < len(sys.argv):
+            return sys.argv[i + 1]
+    return default
+
+
+if "--memory-probe" not in sys.argv:
+    _n_dev = int(_flag_arg("--devices", "2"))
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_n_dev}"
+    ).strip()
+os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
 import argparse
+import json
 import resource
 import statistics
+import subprocess
 import time
 
 import equinox as eqx
@@ -54,8 +69,15 @@ import numpy as np
 
 import locojax
 from locojax import simulate
-from locojax.locomotion import chain_cascade, euler_orders, load_pretrained, path_from_spec, synthesize_batch
-from locojax.locomotion._features import MAX_LATERAL_ACCELERATION
+from locojax.locomotion import (
+    OUTPUT_KINDS,
+    chain_cascade,
+    euler_orders,
+    load_pretrained,
+    path_from_spec,
+    synthesize_batch,
+)
+from locojax.locomotion._paths import STRIDE_BAND_HZ
 
 AXIS = {"X": 0, "Y": 1, "Z": 2}
 
@@ -82,30 +104,22 @@ def make_paths(model, n: int, frames: int) -> np.ndarray:
 
 
 def numpy_model(model, dtype) -> dict:
-    """The model's matrices as numpy arrays of ``dtype`` (call with x64 enabled).
-
-    Implements the gait generator of ``_gait.py`` (cadence law, stride phase integrated
-    from speed, harmonic zig-zag), the heading-frame path features of ``_features.py``
-    and PS -> the chain cascade; the foot-plant clean-up is locojax's only."""
+    """The model's matrices as numpy arrays of ``dtype`` (call with x64 enabled)."""
     pre = model.preset
-    if pre.pelvis_frame != "heading" or not hasattr(model, "gait"):
+    if not hasattr(model, "oscillation") or pre.pelvis_frame != "heading":
         raise SystemExit(
-            f"the numpy peer implements heading-frame models with a gait generator; this model (preset {pre.name!r}) is not one"
+            "the numpy peer implements models with an identified oscillation block and the heading preset; "
+            f"this model (preset {pre.name!r}) synthesises its stride phase with a gait model the peer does not implement"
         )
-    width = 3 + pre.n_features  # chain input: [PS exp-map (3); path features]
+    width = 3 + 2 * pre.harmonics  # chain input: [PS exp-map (3); phase features (2H)]
     cas = chain_cascade(model.chains, model.neck_columns, pre, width)
     f = lambda a: np.asarray(a, dtype)
-    g, ps = model.gait, model.ps
+    osc, ps = model.oscillation, model.ps
     return {
-        "gait": {
-            "f_ref": f(g.frequency_ref), "b": f(g.exponent), "v_ref": f(g.speed_ref), "phase0": f(g.phase0),
-            "W": f(g.zigzag), "harmonics": g.harmonics,
-        },
+        "osc": (f(osc.model.A), f(osc.model.C), f(osc.y_mean), f(osc.x0)),
         "ps": (f(ps.model.A), f(ps.model.B), f(ps.model.C), f(ps.model.D), f(ps.u_mean), f(ps.u_scale), f(ps.y_mean), f(ps.x0)),
         "cascade": (f(cas.A), f(cas.B), f(cas.C), f(cas.D), np.concatenate([f(b.x0) for b in model.chains])),
         "harmonics": pre.harmonics,
-        "speed_inputs": pre.speed_inputs,
-        "max_lateral": MAX_LATERAL_ACCELERATION,
         "fps": model.fps,
         "orders": euler_orders(model),
         "split": np.cumsum([0] + [b.model.noutputs // 3 for b in model.chains]),
@@ -153,25 +167,14 @@ def np_heading(main: np.ndarray, min_step: float = 1e-4) -> np.ndarray:
     return np.unwrap(held, axis=1).astype(main.dtype)
 
 
-def np_harmonics(phase: np.ndarray, harmonics: int) -> np.ndarray:
-    """[cos k phi, sin k phi], k = 1..harmonics, interleaved per k: (B, T, 2H)."""
-    arg = phase[..., None] * np.arange(1, harmonics + 1, dtype=phase.dtype)
-    return np.stack([np.cos(arg), np.sin(arg)], axis=-1).reshape(*phase.shape, 2 * harmonics)
-
-
-def np_gait(G: dict, speed: np.ndarray, fps: float):
-    """Stride phase and heading-frame zig-zag (forward, left, up) of the gait generator.
-
-    phi_t = phi_0 + sum_{s<t} 2 pi f(v_s) / fps with f(v) = f_ref (v / v_ref)^b (a
-    cumulative sum over time), zig-zag W [1, dv, z, dv z] with dv = v / v_ref - 1."""
-    dt = speed.dtype
-    freq = G["f_ref"] * (np.maximum(speed, dt.type(1e-3)) / G["v_ref"]) ** G["b"]
-    inc = dt.type(2 * np.pi) * freq / dt.type(fps)
-    phase = G["phase0"] + np.concatenate([np.zeros_like(inc[:, :1]), np.cumsum(inc[:, :-1], axis=1)], axis=1)
-    z = np_harmonics(phase, G["harmonics"])
-    dv = (speed / G["v_ref"] - 1.0)[..., None]
-    reg = np.concatenate([np.ones_like(dv), dv, z, dv * z], axis=-1)
-    return phase, reg @ G["W"].T
+def np_gait_phase(lateral: np.ndarray, fps: float) -> np.ndarray:
+    """Stride phase (B, T): band-passed analytic signal of the mirror-padded sway (one FFT each)."""
+    x = lateral - lateral.mean(axis=1, keepdims=True)
+    T = x.shape[1]
+    padded = np.concatenate([x[:, ::-1], x, x[:, ::-1]], axis=1)
+    f = np.fft.fftfreq(3 * T, d=1.0 / fps)
+    gain = np.where((f > STRIDE_BAND_HZ[0]) & (f < STRIDE_BAND_HZ[1]), 2.0, 0.0)
+    return np.angle(np.fft.ifft(np.fft.fft(padded, axis=1) * gain, axis=1)[:, T : 2 * T]).astype(lateral.dtype)
 
 
 def np_rollout(A, BW, x0):
@@ -187,24 +190,21 @@ def np_rollout(A, BW, x0):
 
 
 def numpy_batch(M: dict, mains: np.ndarray):
-    """(B, T, 3) paths -> (full paths, pelvis Euler (B, T, 3), five chain Euler (B, T, joints, 3)),
-    as ``synthesize_batch(..., cleanup=False)``."""
+    """(B, T, 3) paths -> (full paths, pelvis Euler (B, T, 3), five chain Euler (B, T, joints, 3))."""
     dt = M["dtype"]
     mains = np.asarray(mains, dt)
     Bn, T, _ = mains.shape
-    fps = M["fps"]
     psi = np_heading(mains)
-    speed = np.linalg.norm(np.gradient(mains[..., [0, 2]], axis=1), axis=-1) * dt(fps)
-    turn = np.gradient(psi, axis=1) * dt(fps)
-    phase, zig = np_gait(M["gait"], speed, fps)
+    oA, oC, oy, oz = M["osc"]
+    Z = np_rollout(oA, np.zeros((1, T, oA.shape[0]), dt), oz)[0]  # one zig-zag, shared by every path
+    zig = oy + Z @ oC.T  # heading frame: forward, left, up
     s, c = np.sin(psi), np.cos(psi)
-    off = np.stack([zig[..., 0] * s + zig[..., 1] * c, zig[..., 2], zig[..., 0] * c - zig[..., 1] * s], -1)
+    off = np.stack([zig[:, 0] * s + zig[:, 1] * c, np.broadcast_to(zig[:, 2], psi.shape), zig[:, 0] * c - zig[:, 1] * s], -1)
     full = mains + off
-    feats = np_harmonics(phase, M["harmonics"])  # path features: [z, v z, v, lateral acceleration]
-    if M["speed_inputs"]:
-        v = speed[..., None]
-        lateral = np.clip(speed * turn, -M["max_lateral"], M["max_lateral"])[..., None]
-        feats = np.concatenate([feats, v * feats, v, lateral], axis=-1)
+    lateral = off[..., 0] * c - off[..., 2] * s
+    phase = np_gait_phase(lateral, M["fps"])
+    arg = phase[..., None] * np.arange(1, M["harmonics"] + 1, dtype=dt)
+    feats = np.stack([np.cos(arg), np.sin(arg)], axis=-1).reshape(Bn, T, -1)  # [cos k, sin k]
     pA, pB, pC, pD, um, us, py, px0 = M["ps"]
     un = (feats - um) / us
     Xp = np_rollout(pA, un @ pB.T, px0)
@@ -247,126 +247,205 @@ def angle_diff(a, b):
 # ----------------------------------------------------------------------------- timing
 
 
-def time_batch(model, M32, paths, chunk, repeats, budget_s):
-    """locojax (clean-up off and on) and numpy on the same ``paths``, warm runs interleaved.
-
-    Returns name -> (first call s, warm times) for "locojax", "numpy" and "locojax+cleanup".
-    """
-    p = jnp.asarray(paths, jnp.float32)
-    p_np = np.asarray(paths, np.float32)
-    fns = {
-        "locojax": lambda: jax.block_until_ready(synthesize_batch(model, p, dtype=jnp.float32, chunk=chunk, cleanup=False)),
-        "numpy": lambda: numpy_synthesize(M32, p_np, chunk),
-        "locojax+cleanup": lambda: jax.block_until_ready(synthesize_batch(model, p, dtype=jnp.float32, chunk=chunk, cleanup=True)),
-    }
-    first, warm = {}, {name: [] for name in fns}
-    for name, fn in fns.items():
-        t0 = time.perf_counter()
-        fn()
-        first[name] = time.perf_counter() - t0
-    start = time.perf_counter()
-    while len(warm["locojax"]) < repeats and (len(warm["locojax"]) < 2 or time.perf_counter() - start < budget_s):
-        for name, fn in fns.items():
-            t0 = time.perf_counter()
-            out = fn()
-            warm[name].append(time.perf_counter() - t0)
-            del out
-    return {name: (first[name], warm[name]) for name in fns}
-
-
-def check_peer(frames: int, n_paths: int):
-    """numpy peer against ``synthesize_batch(..., cleanup=False)`` in float64 on 4 of
-    ``n_paths`` paths; prints the largest differences (and float32's against float64),
-    stops if float64 disagrees beyond 1e-6. Returns (all paths, the numpy matrices in float32)."""
-    with jax.enable_x64(True):
-        model64 = load_pretrained()
-        paths = make_paths(model64, max(n_paths, 4), frames)
-        check = paths[np.linspace(0, paths.shape[0] - 1, 4).round().astype(int)]
-        ref = jax.tree_util.tree_map(np.asarray, synthesize_batch(model64, check, dtype=jnp.float64, cleanup=False))
-        M64 = numpy_model(model64, np.float64)
-        M32 = numpy_model(model64, np.float32)
-    full, pelvis, chains = numpy_batch(M64, check)
-    dev = {
-        "path m": np.abs(full - ref[0]).max(),
-        "pelvis deg": angle_diff(pelvis, ref[1]).max(),
-        "chains deg": max(angle_diff(c, r).max() for c, r in zip(chains, ref[2])),
-    }
-    print(f"\n# numpy vs synthesize_batch(cleanup=False) (float64, {check.shape[0]} paths of {frames} frames), "
-          "max |difference|: " + ", ".join(f"{k} {v:.2e}" for k, v in dev.items()))
-    if max(dev.values()) > 1e-6:
-        raise SystemExit("numpy peer and synthesize_batch disagree: the comparison would not be honest")
-    model = load_pretrained()  # x64 off: float32 end to end
-    _, _, chains32 = numpy_batch(M32, check.astype(np.float32))
-    out32 = jax.tree_util.tree_map(np.asarray, synthesize_batch(model, check, dtype=jnp.float32, cleanup=False))
-    print("# float32 vs the float64 reference, chains max |difference| deg: "
-          f"locojax {max(angle_diff(a, r).max() for a, r in zip(out32[2], ref[2])):.2e}, "
-          f"numpy {max(angle_diff(a, r).max() for a, r in zip(chains32, ref[2])):.2e}")
-    return paths, M32
-
-
-def time_bare_rollout(model, batch, frames, repeats):
-    """The 5-chain cascade alone (locojax.simulate), vmapped over ``batch`` inputs."""
-    cas = chain_cascade(model.chains, model.neck_columns, model.preset, 3 + model.preset.n_features)
+def bare_fn(model, chunk):
+    """The five-chain cascade alone (locojax.simulate), vmapped (``chunk`` at a time)."""
+    cas = chain_cascade(model.chains, model.neck_columns, model.preset, 3 + 2 * model.preset.harmonics)
     cas = jax.tree_util.tree_map(lambda a: a.astype(jnp.float32) if eqx.is_inexact_array(a) else a, cas)
-    w = jnp.asarray(np.random.default_rng(0).standard_normal((batch, frames, cas.ninputs)), jnp.float32)
     x0 = jnp.zeros(cas.nstates, jnp.float32)
-    f = eqx.filter_jit(lambda c, w: jax.vmap(lambda wb: simulate(c, wb, x0))(w))
-    t0 = time.perf_counter()
-    jax.block_until_ready(f(cas, w))
-    first = time.perf_counter() - t0
-    warm = []
-    for _ in range(repeats):
+
+    @jax.jit
+    def run(w):
+        one = lambda wb: simulate(cas, wb, x0)
+        return jax.vmap(one)(w) if chunk is None else jax.lax.map(one, w, batch_size=chunk)
+
+    return run, cas.ninputs
+
+
+def timed(fns: dict, repeats: int, budget: float) -> dict:
+    """First call and warm runs of each zero-argument callable, warm runs interleaved."""
+    first = {}
+    for k, f in fns.items():
         t0 = time.perf_counter()
-        jax.block_until_ready(f(cas, w))
-        warm.append(time.perf_counter() - t0)
-    return first, warm
+        jax.block_until_ready(f())
+        first[k] = time.perf_counter() - t0
+    warm = {k: [] for k in fns}
+    start = time.perf_counter()
+    while min(len(v) for v in warm.values()) < repeats and (
+        min(len(v) for v in warm.values()) < 2 or time.perf_counter() - start < budget
+    ):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            out = f()
+            jax.block_until_ready(out)
+            warm[k].append(time.perf_counter() - t0)
+            del out
+    return {k: (first[k], statistics.median(warm[k]), len(warm[k])) for k in fns}
+
+
+def temp_bytes(model, paths, kind, chunk) -> tuple[int, int]:
+    """XLA's temporary and output buffer sizes of the compiled batch call (one device)."""
+    from locojax.locomotion._batch import _batch_jit
+
+    cast = jax.tree_util.tree_map(lambda a: a.astype(jnp.float32) if eqx.is_inexact_array(a) else a, model)
+    params, static = eqx.partition(cast, eqx.is_array)
+    f = jax.jit(lambda p, x: _batch_jit(eqx.combine(p, static), x, kind, True, chunk, None))
+    m = f.lower(params, jnp.asarray(paths, jnp.float32)).compile().memory_analysis()
+    return int(m.temp_size_in_bytes), int(m.output_size_in_bytes)
+
+
+def hwm_gib() -> float:
+    """This process's peak RSS (VmHWM: unlike ru_maxrss, not inherited from the parent)."""
+    with open("/proc/self/status") as f:
+        kib = next(int(ln.split()[1]) for ln in f if ln.startswith("VmHWM:"))
+    return kib / 2**20
+
+
+def memory_probe(B: int, frames: int, kind: str, chunk: int) -> None:
+    """Run in a fresh process: one chunked synthesis, print peak RSS as JSON."""
+    model = load_pretrained()
+    base = hwm_gib()
+    paths = make_paths(model, B, frames)
+    t0 = time.perf_counter()
+    res = synthesize_batch(model, paths, output=kind, chunk=chunk)
+    jax.block_until_ready(res)
+    took = time.perf_counter() - t0
+    out_b = sum(a.nbytes for a in jax.tree_util.tree_leaves(res))
+    print(json.dumps({"peak_rss_gib": hwm_gib(), "rss_before_gib": base, "output_gib": out_b / 2**30, "seconds": took}))
+
+
+def fmt(x) -> str:
+    return f"{x:.3g}"
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024, 8192])
+    ap.add_argument("--kinds-batch", type=int, default=1024, help="batch of the output-kind table")
     ap.add_argument("--frames", type=int, default=1200, help="frames per path (1200 = 10 s at 120 Hz)")
-    ap.add_argument("--chunk", type=int, default=128, help="chunk (paths) for batches larger than this, both sides")
-    ap.add_argument("--repeats", type=int, default=5, help="warm runs per batch and side (at most)")
-    ap.add_argument("--budget", type=float, default=60.0, help="seconds of warm runs per batch (at least 2 rounds)")
-    ap.add_argument("--cores", default="0", help="CPU ids to pin to, comma list, or 'all' (default 0)")
+    ap.add_argument("--chunk", type=int, default=128, help="paths per chunk and device for batches larger than this")
+    ap.add_argument("--devices", type=int, default=2, help="forced host devices (CPU) for the multi-device rows")
+    ap.add_argument("--repeats", type=int, default=3, help="warm runs per row (at most)")
+    ap.add_argument("--budget", type=float, default=30.0, help="seconds of warm runs per row (at least 2 rounds)")
+    ap.add_argument("--memory-batch", type=int, default=8192, help="paths of the fresh-process memory probe (0: skip)")
+    ap.add_argument("--cores", default="all", help="CPU ids to pin to, comma list, or 'all' (default)")
+    ap.add_argument("--peer", action="store_true", help="also time the numpy peer (table 2, one device)")
+    ap.add_argument("--memory-probe", nargs=4, metavar=("B", "FRAMES", "KIND", "CHUNK"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.memory_probe:
+        B, frames, kind, chunk = args.memory_probe
+        return memory_probe(int(B), int(frames), kind, int(chunk))
 
+    devs = jax.local_devices()
     print(
         _bench.header(
-            "Full-body synthesis throughput: locojax synthesize_batch beside vectorised numpy, float32",
+            "Full-body synthesis throughput: locojax synthesize_batch per output kind against the bare cascade rollout, float32",
             ["jax", "jaxlib", "equinox", "numpy"],
-            [f"locojax {locojax.__version__}, jax devices {jax.devices()}",
-             "numpy peer: batch- and time-vectorised except the two state recursions (PS, chain cascade); same dtype, chunks and core(s); "
-             "locojax timed with cleanup=False (the peer's maths) and cleanup=True (foot-plant clean-up, locojax only)"],
+            [f"locojax {locojax.__version__}, backend {jax.default_backend()}, devices {devs}"],
         )
     )
-
-    paths, M32 = check_peer(args.frames, max(args.batches))
     model = load_pretrained()  # x64 off: float32 end to end
+    T = args.frames
+    n_max = max(max(args.batches), args.kinds_batch)
+    paths = make_paths(model, n_max, T)
+    rng = np.random.default_rng(0)
 
-    print(f"\n## Full-body synthesis, {args.frames} frames per path (char-frames/s; warm medians, interleaved)\n")
-    print("| batch | chunk | locojax compile s | locojax warm s (runs) | locojax char-frames/s | "
-          "numpy warm s (runs) | numpy char-frames/s | locojax / numpy | locojax + clean-up char-frames/s (compile s) | peak RSS GiB |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    n_all = paths.shape[0]
+    def pick(B):
+        return paths[np.linspace(0, paths.shape[0] - 1, B).round().astype(int)]  # spread of arc angles
+
+    def chunk_for(B, n_dev=1):
+        return args.chunk if B > args.chunk * n_dev else None
+
+    # -- table 1: output kinds
+    B = args.kinds_batch
+    sel, chunk = jnp.asarray(pick(B), jnp.float32), chunk_for(B)
+    bare, width = bare_fn(model, chunk)
+    w = jnp.asarray(rng.standard_normal((B, T, width)), jnp.float32)
+    fns = {"bare": lambda: bare(w)}
+    for cleanup in (False, True):
+        for kind in OUTPUT_KINDS:
+            fns[(kind, cleanup)] = lambda k=kind, c=cleanup: synthesize_batch(
+                model, sel, output=k, cleanup=c, chunk=chunk, devices=devs[:1]
+            )
+    res = timed(fns, args.repeats, args.budget)
+    bare_rate = B * T / res["bare"][1]
+    print(f"\n## 1. Output kinds, batch {B} x {T} frames, one device, chunk {chunk or '-'} "
+          "(char-frames/s; warm medians, interleaved)\n")
+    print("| output | clean-up | compile s | warm s (runs) | char-frames/s | / bare rollout |")
+    print("|---|---|---|---|---|---|")
+    f, m, n = res["bare"]
+    print(f"| bare cascade rollout | - | {max(f - m, 0):.1f} | {m:.3g} ({n}) | {fmt(bare_rate)} | 1.00 |")
+    for cleanup in (False, True):
+        for kind in OUTPUT_KINDS:
+            f, m, n = res[(kind, cleanup)]
+            rate = B * T / m
+            print(f"| {kind} | {'yes' if cleanup else 'no'} | {max(f - m, 0):.1f} | {m:.3g} ({n}) | {fmt(rate)} | "
+                  f"{rate / bare_rate:.2f} |", flush=True)
+    del fns, res
+
+    # -- table 2: batch sizes, one and all devices
+    peer = None
+    if args.peer:
+        try:
+            with jax.enable_x64(True):
+                peer = numpy_model(load_pretrained(), np.float32)
+        except SystemExit as e:
+            print(f"\n# numpy peer skipped: {e}")
+    nd = len(devs)
+    print(f"\n## 2. Euler angles (BVH orders) with the clean-up, {T} frames per path: one device against {nd} "
+          "(char-frames/s; warm medians, interleaved)\n")
+    cols = "| batch | chunk per device | bare rollout char-frames/s | 1 device compile s | 1 device char-frames/s | / bare |"
+    cols += f" {nd} devices compile s | {nd} devices char-frames/s | {nd} / 1 devices |"
+    if peer is not None:
+        cols += " numpy char-frames/s |"
+    print(cols)
+    print("|---" * (cols.count("|") - 1) + "|")
     for B in args.batches:
-        sel = paths[np.linspace(0, n_all - 1, B).round().astype(int)]  # spread of arc angles
-        chunk = args.chunk if B > args.chunk else None
-        res = time_batch(model, M32, sel, chunk, args.repeats, args.budget)
-        med = {k: statistics.median(w) for k, (_, w) in res.items()}
-        rate = {k: B * args.frames / m for k, m in med.items()}
-        comp = {k: max(res[k][0] - med[k], 0.0) for k in res}
-        print(
-            f"| {B} | {chunk or '-'} | {comp['locojax']:.1f} | {med['locojax']:.4g} ({len(res['locojax'][1])}) | "
-            f"{rate['locojax']:.3g} | {med['numpy']:.4g} ({len(res['numpy'][1])}) | {rate['numpy']:.3g} | "
-            f"{rate['locojax'] / rate['numpy']:.2f}x | {rate['locojax+cleanup']:.3g} ({comp['locojax+cleanup']:.1f}) | {rss_gib():.2f} |",
-            flush=True,
-        )
-    first, warm = time_bare_rollout(model, 64, args.frames, args.repeats)
-    med = statistics.median(warm)
-    print(f"\n# bare 5-chain cascade rollout (locojax.simulate, vmapped), float32, batch 64: "
-          f"{64 * args.frames / med:.3g} char-frames/s (warm median of {len(warm)}, first call {first:.2f} s)")
+        sel = jnp.asarray(pick(B), jnp.float32)
+        c1, cn = chunk_for(B), chunk_for(B, nd)
+        bare, width = bare_fn(model, c1)
+        w = jnp.asarray(rng.standard_normal((B, T, width)), jnp.float32)
+        fns = {
+            "bare": lambda: bare(w),
+            "one": lambda: synthesize_batch(model, sel, chunk=c1, devices=devs[:1]),
+        }
+        if nd > 1 and B >= nd:
+            fns["all"] = lambda: synthesize_batch(model, sel, chunk=cn, devices=devs)
+        if peer is not None:
+            p_np = np.asarray(sel)
+            fns["numpy"] = lambda: numpy_synthesize(peer, p_np, c1)
+        res = timed(fns, args.repeats, args.budget)
+        rb, (f1, m1, _) = B * T / res["bare"][1], res["one"]
+        row = f"| {B} | {c1 or '-'} | {fmt(rb)} | {max(f1 - m1, 0):.1f} | {fmt(B * T / m1)} | {B * T / m1 / rb:.2f} |"
+        if "all" in res:
+            fa, ma, _ = res["all"]
+            row += f" {max(fa - ma, 0):.1f} | {fmt(B * T / ma)} | {m1 / ma:.2f}x |"
+        else:
+            row += " - | - | - |"
+        if peer is not None:
+            row += f" {fmt(B * T / res['numpy'][1])} |"
+        print(row + f" peak RSS so far {rss_gib():.2f} GiB", flush=True)
+        del fns, res
+
+    # -- table 3: memory
+    print("\n## 3. Memory (float32, Euler output, clean-up; XLA's buffer assignment of the compiled call)\n")
+    print("| paths in the call | chunk | temporaries MiB | temporaries per char-frame KiB | outputs per char-frame B |")
+    print("|---|---|---|---|---|")
+    for B, chunk in ((64, None), (512, 128)):
+        tmp, outb = temp_bytes(model, pick(B), "euler", chunk)
+        live = (chunk or B) * T
+        print(f"| {B} | {chunk or '-'} | {tmp / 2**20:.0f} | {tmp / live / 1024:.2f} (per live char-frame) | "
+              f"{outb / (B * T):.0f} |")
+    if args.memory_batch:
+        cmd = [sys.executable, __file__, "--cores", args.cores, "--memory-probe", str(args.memory_batch), str(T),
+               "euler", str(args.chunk)]
+        out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        try:
+            probe = json.loads(out.stdout.strip().splitlines()[-1])
+            print(f"\n# fresh process, {args.memory_batch} paths x {T} frames, euler, chunk {args.chunk}, one device: "
+                  f"peak RSS {probe['peak_rss_gib']:.2f} GiB (after import and model load {probe['rss_before_gib']:.2f}; "
+                  f"outputs {probe['output_gib']:.2f} GiB), {probe['seconds']:.1f} s with compile")
+        except (IndexError, ValueError, KeyError):
+            print(f"\n# memory probe failed: {(out.stdout + out.stderr)[-2000:]}")
     print(f"# load avg at end {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 

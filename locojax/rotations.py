@@ -135,7 +135,7 @@ def _as_float(x, name: str, trailing: tuple[int, ...], func: str) -> _Array:
     xp = _xp(x)
     x = xp.asarray(x)
     if not xp.issubdtype(x.dtype, xp.floating):
-        x = x.astype(jnp.result_type(float))
+        x = x.astype(xp.result_type(float))
     k = len(trailing)
     if x.ndim < k or tuple(x.shape[x.ndim - k :]) != trailing:
         want = "(..., " + ", ".join(map(str, trailing)) + ")"
@@ -192,17 +192,19 @@ def _axis_matrix(axis: int, theta: _Array) -> _Array:
 
 def _axis_quat(axis: int, theta: _Array) -> _Array:
     """Quaternion (wxyz) of the rotation about coordinate axis ``axis`` by ``theta`` rad."""
+    xp = _xp(theta)
     half = 0.5 * theta
-    z = jnp.zeros_like(theta)
-    comps = [jnp.cos(half), z, z, z]
-    comps[1 + axis] = jnp.sin(half)
-    return jnp.stack(comps, axis=-1)
+    z = xp.zeros_like(theta)
+    comps = [xp.cos(half), z, z, z]
+    comps[1 + axis] = xp.sin(half)
+    return xp.stack(comps, axis=-1)
 
 
 def _qmul(q1: _Array, q2: _Array) -> _Array:
-    w1, x1, y1, z1 = jnp.moveaxis(q1, -1, 0)
-    w2, x2, y2, z2 = jnp.moveaxis(q2, -1, 0)
-    return jnp.stack(
+    xp = _xp(q1)
+    w1, x1, y1, z1 = xp.moveaxis(q1, -1, 0)
+    w2, x2, y2, z2 = xp.moveaxis(q2, -1, 0)
+    return xp.stack(
         [
             w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
             w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
@@ -259,17 +261,53 @@ def _canonical(q: _Array) -> _Array:
     return xp.where(q[..., :1] < 0, -q, q)
 
 
-def _exp(v: _Array) -> _Array:
-    xp = _xp(v)
-    theta2, theta, pos = _safe_norm(v)
+def _stack_last(parts) -> _Array:
+    """``stack(parts, axis=-1)``, built along axis 0 and moved last.
+
+    XLA's CPU backend vectorises along the minor axis: a fused stack onto a minor axis of
+    3 or 4 ran about 3x slower than this (measured, 12 against 4 ns per vector), and the
+    elementwise maths before it is best done on the separate components ("parts").
+    """
+    xp = _xp(*parts)
+    return xp.moveaxis(xp.stack(parts, axis=0), 0, -1)
+
+
+def _stack_matrix(parts) -> _Array:
+    """Nine row-major entries -> (..., 3, 3), as `_stack_last`."""
+    xp = _xp(*parts)
+    M = xp.stack(parts, axis=0)
+    return xp.moveaxis(M.reshape((3, 3) + M.shape[1:]), (0, 1), (-2, -1))
+
+
+def _exp_parts(x: _Array, y: _Array, z: _Array) -> tuple[_Array, _Array, _Array, _Array]:
+    """`_exp` on the components of ``v``: (w, x, y, z) of the quaternion."""
+    xp = _xp(x)
+    theta2 = x * x + y * y + z * z
     small = theta2 < _SMALL_SQ
     # double-where: the exact branch sees theta = 1 in the small-angle region so
-    # sin(theta/2)/theta (0/0 at theta = 0) never enters the gradient.
-    th = xp.where(small, 1.0, theta)
+    # sin(theta/2)/theta (0/0 at theta = 0) and sqrt'(0) never enter the gradient.
+    th = xp.sqrt(xp.where(small, 1.0, theta2))
     w = xp.where(small, 1 - theta2 / 8 + theta2 * theta2 / 384, xp.cos(th / 2))
     # sin(theta/2)/theta = 1/2 - theta^2/48 + theta^4/3840 - ...
     k = xp.where(small, 0.5 - theta2 / 48 + theta2 * theta2 / 3840, xp.sin(th / 2) / th)
-    return xp.concatenate([w[..., None], k[..., None] * v], axis=-1)
+    return w, k * x, k * y, k * z
+
+
+def _exp(v: _Array) -> _Array:
+    return _stack_last(_exp_parts(v[..., 0], v[..., 1], v[..., 2]))
+
+
+def _q2m_parts(w: _Array, x: _Array, y: _Array, z: _Array) -> tuple[_Array, ...]:
+    """`_q2m` on the components of ``q`` (normalised here): the nine entries, row-major."""
+    xp = _xp(w)
+    n2 = w * w + x * x + y * y + z * z
+    pos = n2 > 0
+    inv = xp.where(pos, 1.0 / xp.where(pos, n2, 1.0), 1.0)  # 2 / |q|^2 below, as 2 q q^T / |q|^2
+    two = 2 * inv
+    xx, yy, zz = x * x * two, y * y * two, z * z * two
+    xy, xz, yz = x * y * two, x * z * two, y * z * two
+    wx, wy, wz = w * x * two, w * y * two, w * z * two
+    return (1 - (yy + zz), xy - wz, xz + wy, xy + wz, 1 - (xx + zz), yz - wx, xz - wy, yz + wx, 1 - (xx + yy))
 
 
 def _log(q: _Array) -> _Array:
@@ -291,6 +329,95 @@ def _log(q: _Array) -> _Array:
     return k[..., None] * qv
 
 
+# atan (Cephes atanf): on |t| <= tan(pi/8), atan t = t + t z P(z), z = t^2, with a relative
+# error below 2e-7; larger ratios are reduced by atan t = pi/4 + atan((t - 1)/(t + 1)).
+_ATAN_P = (8.05374449538e-2, -1.38776856032e-1, 1.99777106478e-1, -3.33329491539e-1)
+_TAN_PI_8 = 0.41421356237309503
+
+
+def _atan2(y: _Array, x: _Array) -> _Array:
+    """atan2(y, x) in (-pi, pi]; for float32 a polynomial, else ``xp.arctan2``.
+
+    XLA's CPU atan2 is a scalar library call (about 30 ns an element, measured, against
+    12 for sin and 1.5 for sqrt), and batch synthesis takes three per joint and frame. The
+    float32 branch folds the octant reduction into one division, (min - max) / (min + max)
+    above tan(pi/8), and evaluates Cephes' atanf polynomial: absolute error below 3e-7 rad
+    (float32 resolution near pi is 2.4e-7). Differentiable; at (0, 0) it returns 0 with a
+    finite gradient. Other dtypes keep the library function (float64 accuracy).
+    """
+    xp = _xp(y)
+    if y.dtype != xp.float32:
+        return xp.arctan2(y, x)
+    ax, ay = xp.abs(x), xp.abs(y)
+    hi, lo = xp.maximum(ax, ay), xp.minimum(ax, ay)
+    big = lo > _TAN_PI_8 * hi
+    num = xp.where(big, lo - hi, lo)
+    den = xp.where(big, lo + hi, hi)
+    t = num / xp.where(den > 0, den, 1.0)
+    z = t * t
+    p0, p1, p2, p3 = _ATAN_P
+    r = t + t * z * (((p0 * z + p1) * z + p2) * z + p3)
+    r = xp.where(big, r + math.pi / 4, r)  # atan(lo / hi) in [0, pi/4]
+    r = xp.where(ay > ax, math.pi / 2 - r, r)  # atan(|y| / |x|) in [0, pi/2]
+    r = xp.where(x < 0, math.pi - r, r)
+    return xp.where(y < 0, -r, r)
+
+
+def _wrap_pi(a: _Array) -> _Array:
+    """a in (-2 pi, 2 pi] to [-pi, pi]."""
+    xp = _xp(a)
+    two_pi = 2 * math.pi
+    return xp.where(a > math.pi, a - two_pi, xp.where(a < -math.pi, a + two_pi, a))
+
+
+def _q2e(q: _Array, axes: tuple[int, int, int]) -> _Array:
+    r"""Quaternion (wxyz, any non-zero scale) to intrinsic Euler angles (a, b, c) in rad.
+
+    Bernardes and Viollet (2022), "Quaternion to Euler angles conversion: a direct,
+    general and computationally efficient method", PLoS ONE 17(11): no rotation matrix,
+    no sin or cos, three atan2 and one sqrt. Intrinsic ``R_i(a) R_j(b) R_k(c)`` is the
+    extrinsic sequence (k, j, i) with the angles reversed. For that sequence (e1, e2, e3)
+    with permutation sign ``s``, the quaternion is permuted to
+
+        a' = w - q_e2,  b' = q_e1 + s q_e3,  c' = q_e2 + w,  d' = s q_e3 - q_e1,
+
+    whose two halves give the middle angle, 2 atan2(|(c', d')|, |(a', b')|) - pi/2, here
+    as atan2(|cd|^2 - |ab|^2, 2 |ab| |cd|) (one sqrt, cos b >= 0 by construction), and
+    the half sum and half difference of the outer angles, atan2(b', a') and atan2(d', c').
+    At gimbal lock (cos b <= 64 eps, as `matrix_to_euler`) one of the two is undefined
+    and the last angle c is set to 0, the split `matrix_to_euler` documents. Scale-free:
+    the quaternion need not be normalised.
+    """
+    return _stack_last(_q2e_parts(q[..., 0], q[..., 1], q[..., 2], q[..., 3], axes))
+
+
+def _q2e_parts(w: _Array, qx: _Array, qy: _Array, qz: _Array, axes: tuple[int, int, int]) -> tuple[_Array, _Array, _Array]:
+    """`_q2e` on the components of ``q``: the angles (a, b, c) as three arrays."""
+    xp = _xp(w)
+    i, j, k = axes
+    e1, e2, e3 = k, j, i
+    s = float((e1 - e2) * (e2 - e3) * (e3 - e1) // 2)
+    comps = (w, qx, qy, qz)
+    q1, q2, q3 = comps[1 + e1], comps[1 + e2], comps[1 + e3]
+    a_, b_, c_, d_ = w - q2, q1 + s * q3, q2 + w, s * q3 - q1
+    ab2, cd2 = a_ * a_ + b_ * b_, c_ * c_ + d_ * d_
+    p2 = ab2 * cd2
+    pos = p2 > 0
+    # double-where: sqrt's derivative is infinite at 0 (exactly at gimbal lock)
+    prod = xp.where(pos, xp.sqrt(xp.where(pos, p2, 1.0)), 0.0)
+    mid = _atan2(cd2 - ab2, 2 * prod)
+    # atan2(0, 0) has a NaN gradient: feed (0, 1) where a half angle is undefined
+    ab0, cd0 = ab2 == 0, cd2 == 0
+    half_sum = _atan2(b_, xp.where(ab0, 1.0, a_))
+    half_diff = _atan2(d_, xp.where(cd0, 1.0, c_))
+    total = ab2 + cd2
+    gimbal = 2 * prod <= 64 * xp.finfo(w.dtype).eps * total
+    up = cd2 > ab2  # b = +pi/2 side: only the half difference is defined
+    first = xp.where(gimbal, 2 * xp.where(up, half_diff, half_sum), half_sum + half_diff)
+    last = xp.where(gimbal, 0.0, half_sum - half_diff)
+    return _wrap_pi(s * first), mid, _wrap_pi(last)
+
+
 def _euler_to_rad(angles: _Array, degrees: bool) -> _Array:
     xp = _xp(angles)
     return xp.deg2rad(angles) if degrees else angles
@@ -308,7 +435,7 @@ def _m2e(R: _Array, axes: tuple[int, int, int]) -> _Array:
     cb2 = R[..., i, i] ** 2 + R[..., i, j] ** 2
     pos = cb2 > 0
     cb = xp.where(pos, xp.sqrt(xp.where(pos, cb2, 1.0)), 0.0)
-    b = xp.arctan2(s * R[..., i, k], cb)
+    b = _atan2(s * R[..., i, k], cb)
     # First angle a from column k: (R[j,k], R[k,k]) = cos b (-s sin a, cos a).
     # At gimbal lock (cos b ~ 0) that column carries no information about a; there only
     # a + s c (b = +pi/2) or a - s c (b = -pi/2) is defined, and the split chosen here
@@ -319,7 +446,7 @@ def _m2e(R: _Array, axes: tuple[int, int, int]) -> _Array:
     xa = xp.where(gimbal, R[..., j, j], R[..., k, k])
     # atan2(0, 0) has a NaN gradient: feed (0, 1) where both are exactly zero.
     zero = (ya == 0) & (xa == 0)
-    a = xp.arctan2(ya, xp.where(zero, 1.0, xa))
+    a = _atan2(ya, xp.where(zero, 1.0, xa))
     # Last angle c from the residual M = R_i(a)^T R = R_j(b) R_k(c), whose row j is
     # row j of R_k(c): (M[j,j], s M[j,i]) = (cos c, sin c). Computing c from a (rather
     # than from R alone) makes the round trip reproduce R to rounding error even near
@@ -330,8 +457,8 @@ def _m2e(R: _Array, axes: tuple[int, int, int]) -> _Array:
     mjj = ca * R[..., j, j] + s * sa * R[..., k, j]
     yc, xc = s * mji, mjj
     zero_c = (yc == 0) & (xc == 0)
-    c = xp.arctan2(yc, xp.where(zero_c, 1.0, xc))
-    return xp.stack([a, b, c], axis=-1)
+    c = _atan2(yc, xp.where(zero_c, 1.0, xc))
+    return _stack_last((a, b, c))
 
 
 # ----------------------------------------------------------------------------- public
@@ -398,7 +525,7 @@ def quat_wxyz_to_euler(q: _Input["*batch 4"], order: str, *, degrees: bool) -> _
     """Quaternion ``[w, x, y, z]`` (normalised here) to intrinsic Euler angles (see `matrix_to_euler`)."""
     axes = _parse_order(order, "quat_wxyz_to_euler")
     degrees = _check_degrees(degrees, "quat_wxyz_to_euler")
-    ang = _m2e(_q2m(_as_float(q, "q", (4,), "quat_wxyz_to_euler")), axes)
+    ang = _q2e(_as_float(q, "q", (4,), "quat_wxyz_to_euler"), axes)
     return jnp.rad2deg(ang) if degrees else ang
 
 
@@ -497,7 +624,7 @@ def expmap_to_euler(v: _Input["*batch 3"], order: str, *, degrees: bool) -> _Out
     """Exponential map (rad) to intrinsic Euler angles (see `matrix_to_euler`)."""
     axes = _parse_order(order, "expmap_to_euler")
     degrees = _check_degrees(degrees, "expmap_to_euler")
-    ang = _m2e(_q2m(_exp(_as_float(v, "v", (3,), "expmap_to_euler"))), axes)
+    ang = _q2e(_exp(_as_float(v, "v", (3,), "expmap_to_euler")), axes)
     return jnp.rad2deg(ang) if degrees else ang
 
 

@@ -42,7 +42,13 @@ from ._evaluate import EvaluationResult as EvaluationResult
 from ._evaluate import TrialEvaluation as TrialEvaluation
 from ._evaluate import chain_vaf as chain_vaf
 from ._evaluate import evaluate as evaluate
+from ._identify import TrialSignals as TrialSignals
 from ._identify import identify_locomotion as identify_locomotion
+from ._identify import trial_signals as trial_signals
+from ._features import MAX_LATERAL_ACCELERATION as MAX_LATERAL_ACCELERATION
+from ._features import path_features as path_features
+from ._features import ps_input as ps_input
+from ._features import ps_target as ps_target
 from ._model import LocomotionModel as LocomotionModel
 from ._block import Block as Block
 from ._paths import gait_phase as gait_phase
@@ -55,7 +61,10 @@ from ._pretrained import load_pretrained as load_pretrained
 from ._synthesis import chain_cascade as chain_cascade
 from ._synthesis import euler_orders as euler_orders
 from ._synthesis import synthesize as synthesize
-from ._synthesis import synthesize_batch as synthesize_batch
+from ._batch import OUTPUT_KINDS as OUTPUT_KINDS
+from ._batch import BatchSynthesis as BatchSynthesis
+from ._batch import distributed_shard as distributed_shard
+from ._batch import synthesize_batch as synthesize_batch
 from ._footplant import FootplantOptions as FootplantOptions
 from ._footplant import Footplants as Footplants
 from ._footplant import clean_chain_rotations as clean_chain_rotations
