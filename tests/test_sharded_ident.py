@@ -33,6 +33,7 @@ def _experiments(seed=0, lengths=(300, 257, 410)):
     return us, ys
 
 
+@pytest.mark.user_input
 def test_one_device_equals_host_gram():
     us, ys = _experiments()
     ws = [np.concatenate([u, y], axis=1) for u, y in zip(us, ys)]
@@ -80,6 +81,7 @@ def test_two_forced_devices_equal_one():
     assert p.returncode == 0 and "OK" in p.stdout, (p.stdout + p.stderr)[-3000:]
 
 
+@pytest.mark.user_input
 def test_devices_needs_concrete_data():
     import jax
 

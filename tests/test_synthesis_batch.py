@@ -110,6 +110,7 @@ def test_bad_chunk(model, paths):
         synthesize_batch(model, paths, chunk=0)
 
 
+@pytest.mark.user_input
 def test_bad_output_names_the_kinds(model, paths):
     with pytest.raises(ValueError, match="output must be one of 'expmap', 'quat', 'euler', 'matrix', 'positions'"):
         synthesize_batch(model, paths, output="bvh")
@@ -202,6 +203,7 @@ def test_two_forced_devices_equal_one():
     assert p.returncode == 0 and "OK" in out, out[-3000:]
 
 
+@pytest.mark.user_input
 def test_distributed_shard_single_process():
     assert distributed_shard(5) == slice(0, 5)
     assert distributed_shard(0) == slice(0, 0)

@@ -197,14 +197,3 @@ class Motion(eqx.Module):
             for j, off in self.skeleton.end_sites.items()
         }
 
-
-def call_batched(fn, x: np.ndarray, trailing: int, *args, **kwargs) -> np.ndarray:
-    """Apply a ``locojax.rotations`` function to the NumPy array ``x`` on the host.
-
-    Runs the function's NumPy twin (``rotations.host``, the same formula), so reading a
-    file of any length compiles no XLA program; ``trailing`` (the number of per-item
-    axes of ``x``, 1 for vectors, 2 for matrices) is checked by the function itself.
-    """
-    from .. import rotations as _rot
-
-    return getattr(_rot.host, fn.__name__)(np.asarray(x, dtype=np.float64), *args, **kwargs)

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from .. import rotations as _rot
 from ._footplant import _fk, clean_chain_rotations
@@ -243,7 +243,7 @@ def _mesh(devices) -> Mesh | None:
 
 def synthesize_batch(
     model: LocomotionModel,
-    paths: Float[Array, "batch time 3"],
+    paths: Float[ArrayLike, "batch time 3"],
     *,
     output: str = "euler",
     dtype=jnp.float32,
