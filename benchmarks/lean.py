@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from locojax import io
-from locojax._datasets import cmu_data_dir
+from locojax.datasets import cmu_data_dir
 from locojax.locomotion import LocomotionModel, load_pretrained, path_from_spec, synthesize
 from locojax.locomotion import _metrics
 

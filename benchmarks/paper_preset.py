@@ -31,9 +31,9 @@ import dataclasses
 
 import numpy as np
 
-import locojax._stability as _stability
+import locojax._ident._po_moesp as _stability  # po_moesp's own reference to stable_lstsq, swapped below
 from locojax import io
-from locojax._datasets import cmu_data_dir, subject_07
+from locojax.datasets import cmu_data_dir, subject_07
 from locojax.locomotion import PRESETS, evaluate, identify_locomotion
 from locojax.locomotion import chain_vaf, path_features, ps_input, ps_target, trial_signals
 

@@ -77,7 +77,7 @@ from locojax.locomotion import (
     path_from_spec,
     synthesize_batch,
 )
-from locojax.locomotion._paths import STRIDE_BAND_HZ
+from locojax.locomotion import STRIDE_BAND_HZ
 
 AXIS = {"X": 0, "Y": 1, "Z": 2}
 

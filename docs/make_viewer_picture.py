@@ -19,12 +19,12 @@ from PIL import Image
 REPO = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 
-from _chromium import Browser, find_browser  # noqa: E402
+from _chromium import Browser, find_browser
 
-from locojax import io  # noqa: E402
-from locojax.datasets import cmu_data_dir  # noqa: E402
-from locojax.locomotion import load_pretrained, path_from_spec, synthesize  # noqa: E402
-from locojax.viewer import write_html  # noqa: E402
+from locojax import io
+from locojax.datasets import cmu_data_dir
+from locojax.locomotion import load_pretrained, path_from_spec, synthesize
+from locojax.viewer import write_html
 
 
 def main(argv=None):

@@ -6,6 +6,7 @@ Browser tests skip where no Chromium is installed, and fail under ``CI=true``.
 """
 
 import html.parser
+import importlib.util
 import json
 import os
 import pathlib
@@ -42,9 +43,7 @@ def browser():
     exe = find_browser()
     if exe is None:
         _need("no Chromium found: install Debian's 'chromium' package or set LOCOJAX_CHROMIUM")
-    try:
-        import websocket  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("websocket") is None:
         _need("websocket-client is not installed: pip install '.[test]'")
     b = Browser(exe, width=1000, height=650)
     yield b
