@@ -173,9 +173,12 @@ def test_atomic_errors_name_the_target(tmp_path, monkeypatch):
     assert info.value.filename == str(tmp_path / "x.bvh") and ".tmp" not in str(info.value)
 
 
+# The writer takes Ctrl-C as a foreground process does: a job started in the background
+# by a non-interactive shell (as CI scripts may run) inherits SIGINT ignored.
 _WRITER = textwrap.dedent(
     """
-    import sys, time
+    import signal, sys, time
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     from locojax._atomic import atomic_write
     with atomic_write(sys.argv[1]) as f:
         f.write("half a file")

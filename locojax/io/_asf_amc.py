@@ -241,7 +241,7 @@ def read_asf(asf_path: "str | os.PathLike"):
     C = np.empty((len(order), 3, 3))
     for o in sorted({o for _, o in axes}):
         idx = [j for j, (_, oj) in enumerate(axes) if oj == o]
-        C[idx] = _rot.euler_to_matrix(np.asarray(np.stack([axes[j][0][::-1] for j in idx]), np.float64), o[::-1], degrees=deg)
+        C[idx] = _rot.host.euler_to_matrix(np.asarray(np.stack([axes[j][0][::-1] for j in idx]), np.float64), o[::-1], degrees=deg)
     dofs = [tuple(d.lower() for d in root["order"] if d.startswith("R"))] + [bones[n].dofs for n in order[1:]]
     info = {"C": C, "dofs": dofs, "degrees": deg, "root_order": root["order"], "index": index}
     return skeleton, info
@@ -418,7 +418,7 @@ def read_amc(
     orders = info.get("orders", {})
     for order in sorted(set(orders.values())):
         idx = [j for j, o in orders.items() if o == order]
-        M = _rot.euler_to_matrix(np.asarray(angles[:, idx], np.float64), order, degrees=deg)
+        M = _rot.host.euler_to_matrix(np.asarray(angles[:, idx], np.float64), order, degrees=deg)
         C = info["C"][idx]
         # L = C M C^-1 (local rotation in world-aligned rest axes).
         rotations[:, idx] = np.einsum("jab,tjbc,jdc->tjad", C, M, C)

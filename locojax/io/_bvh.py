@@ -315,7 +315,7 @@ def read_bvh(path: "str | os.PathLike", *, metres_per_unit: float | None = None)
     rotations = np.empty((n_frames, n_j, 3, 3))
     for order in sorted(set(orders)):
         idx = [j for j, o in enumerate(orders) if o == order]
-        rotations[:, idx] = _rot.euler_to_matrix(np.asarray(angles[:, idx], np.float64), order, degrees=True)
+        rotations[:, idx] = _rot.host.euler_to_matrix(np.asarray(angles[:, idx], np.float64), order, degrees=True)
     return Motion(skeleton, frame_time, rotations, translations)
 
 
@@ -385,7 +385,7 @@ def write_bvh(
         ch = channels[j]
         order = "".join(c[0] for c in ch if c.endswith("rotation"))
         full = order + "".join(a for a in "ZYX" if a not in order)
-        eul = _rot.matrix_to_euler(np.asarray(rot[:, j], np.float64), full, degrees=True)
+        eul = _rot.host.matrix_to_euler(np.asarray(rot[:, j], np.float64), full, degrees=True)
         if len(order) < 3:
             lost = np.abs(eul[:, len(order) :]).max(initial=0.0)
             if lost > 10.0 ** (-precision):
