@@ -29,8 +29,8 @@ devices on two.
     python benchmarks/synthesis.py [--batches 1 64 1024 8192] [--kinds-batch 1024] [--devices 2]
 
 Warm times are medians of interleaved runs (locojax kind, bare); compile time is the first
-call minus the warm median. float32 runs with x64 disabled. ``--peer`` adds the vectorised
-numpy peer at the batch sizes of table 2 where it supports the model.
+call minus the warm median. float32 runs with x64 disabled. The vectorised numpy
+peer of the same maths is ``benchmarks/synthesis_numpy.py``.
 """
 
 import os
@@ -72,14 +72,11 @@ from locojax import simulate
 from locojax.locomotion import (
     OUTPUT_KINDS,
     chain_cascade,
-    euler_orders,
     load_pretrained,
     path_from_spec,
     synthesize_batch,
 )
-from locojax.locomotion import STRIDE_BAND_HZ
 
-AXIS = {"X": 0, "Y": 1, "Z": 2}
 
 
 def rss_gib() -> float:
@@ -96,152 +93,6 @@ def make_paths(model, n: int, frames: int) -> np.ndarray:
             raise RuntimeError(f"path of {p.shape[0]} frames is shorter than {frames}; lengthen the spec")
         out.append(p[:frames])
     return np.stack(out)
-
-
-# ----------------------------------------------------------------------------- numpy peer
-
-
-
-
-def numpy_model(model, dtype) -> dict:
-    """The model's matrices as numpy arrays of ``dtype`` (call with x64 enabled)."""
-    pre = model.preset
-    if not hasattr(model, "oscillation") or pre.pelvis_frame != "heading":
-        raise SystemExit(
-            "the numpy peer implements models with an identified oscillation block and the heading preset; "
-            f"this model (preset {pre.name!r}) synthesises its stride phase with a gait model the peer does not implement"
-        )
-    width = 3 + 2 * pre.harmonics  # chain input: [PS exp-map (3); phase features (2H)]
-    cas = chain_cascade(model.chains, model.neck_columns, pre, width)
-    f = lambda a: np.asarray(a, dtype)
-    osc, ps = model.oscillation, model.ps
-    return {
-        "osc": (f(osc.model.A), f(osc.model.C), f(osc.y_mean), f(osc.x0)),
-        "ps": (f(ps.model.A), f(ps.model.B), f(ps.model.C), f(ps.model.D), f(ps.u_mean), f(ps.u_scale), f(ps.y_mean), f(ps.x0)),
-        "cascade": (f(cas.A), f(cas.B), f(cas.C), f(cas.D), np.concatenate([f(b.x0) for b in model.chains])),
-        "harmonics": pre.harmonics,
-        "fps": model.fps,
-        "orders": euler_orders(model),
-        "split": np.cumsum([0] + [b.model.noutputs // 3 for b in model.chains]),
-        "dtype": dtype,
-    }
-
-
-def np_rodrigues(v: np.ndarray) -> np.ndarray:
-    """Exp-maps (..., 3) rad -> rotation matrices (..., 3, 3): I + sin t K + (1 - cos t) K^2."""
-    t = np.sqrt(np.sum(v * v, axis=-1))
-    small = t < 1e-4 if v.dtype == np.float32 else t < 1e-8
-    ts = np.where(small, 1.0, t).astype(v.dtype)
-    a = np.where(small, 1.0 - t * t / 6.0, np.sin(ts) / ts).astype(v.dtype)
-    b = np.where(small, 0.5 - t * t / 24.0, (1.0 - np.cos(ts)) / (ts * ts)).astype(v.dtype)
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
-    zero = np.zeros_like(x)
-    K = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], -2)
-    return np.eye(3, dtype=v.dtype) + a[..., None, None] * K + b[..., None, None] * (K @ K)
-
-
-def np_matrix_to_euler(R: np.ndarray, order: str) -> np.ndarray:
-    """(..., 3, 3) -> intrinsic Euler angles (..., 3) in degrees, R = R_i(a) R_j(b) R_k(c)."""
-    i, j, k = (AXIS[c] for c in order)
-    s = 1.0 if (j - i) % 3 == 1 else -1.0
-    cb = np.hypot(R[..., i, i], R[..., i, j])
-    b = np.arctan2(s * R[..., i, k], cb)
-    gimbal = cb <= 64 * np.finfo(R.dtype).eps
-    a = np.arctan2(np.where(gimbal, s * R[..., k, j], -s * R[..., j, k]), np.where(gimbal, R[..., j, j], R[..., k, k]))
-    ca, sa = np.cos(a), np.sin(a)
-    c = np.arctan2(s * (ca * R[..., j, i] + s * sa * R[..., k, i]), ca * R[..., j, j] + s * sa * R[..., k, j])
-    return np.degrees(np.stack([a, b, c], axis=-1))
-
-
-def np_heading(main: np.ndarray, min_step: float = 1e-4) -> np.ndarray:
-    """Heading (B, T) of the ground tangent, held where the path stands still, unwrapped."""
-    ground = main[..., [0, 2]]
-    tangent = np.gradient(ground, axis=1)
-    moving = np.linalg.norm(tangent, axis=-1) > min_step
-    raw = np.arctan2(tangent[..., 0], tangent[..., 1])
-    idx = np.arange(main.shape[1])
-    last = np.maximum.accumulate(np.where(moving, idx, -1), axis=1)
-    first = np.argmax(moving, axis=1)[:, None]
-    src = np.where(last >= 0, last, first)
-    held = np.where(moving.any(axis=1, keepdims=True), np.take_along_axis(raw, src, axis=1), 0.0)
-    return np.unwrap(held, axis=1).astype(main.dtype)
-
-
-def np_gait_phase(lateral: np.ndarray, fps: float) -> np.ndarray:
-    """Stride phase (B, T): band-passed analytic signal of the mirror-padded sway (one FFT each)."""
-    x = lateral - lateral.mean(axis=1, keepdims=True)
-    T = x.shape[1]
-    padded = np.concatenate([x[:, ::-1], x, x[:, ::-1]], axis=1)
-    f = np.fft.fftfreq(3 * T, d=1.0 / fps)
-    gain = np.where((f > STRIDE_BAND_HZ[0]) & (f < STRIDE_BAND_HZ[1]), 2.0, 0.0)
-    return np.angle(np.fft.ifft(np.fft.fft(padded, axis=1) * gain, axis=1)[:, T : 2 * T]).astype(lateral.dtype)
-
-
-def np_rollout(A, BW, x0):
-    """States (B, T, n) of x_{t+1} = A x_t + BW_t from x0: the only loop over time."""
-    Bn, T, n = BW.shape
-    X = np.empty((Bn, T, n), A.dtype)
-    x = np.broadcast_to(x0, (Bn, n)).astype(A.dtype)
-    At = np.ascontiguousarray(A.T)
-    for t in range(T):
-        X[:, t] = x
-        x = x @ At + BW[:, t]
-    return X
-
-
-def numpy_batch(M: dict, mains: np.ndarray):
-    """(B, T, 3) paths -> (full paths, pelvis Euler (B, T, 3), five chain Euler (B, T, joints, 3))."""
-    dt = M["dtype"]
-    mains = np.asarray(mains, dt)
-    Bn, T, _ = mains.shape
-    psi = np_heading(mains)
-    oA, oC, oy, oz = M["osc"]
-    Z = np_rollout(oA, np.zeros((1, T, oA.shape[0]), dt), oz)[0]  # one zig-zag, shared by every path
-    zig = oy + Z @ oC.T  # heading frame: forward, left, up
-    s, c = np.sin(psi), np.cos(psi)
-    off = np.stack([zig[:, 0] * s + zig[:, 1] * c, np.broadcast_to(zig[:, 2], psi.shape), zig[:, 0] * c - zig[:, 1] * s], -1)
-    full = mains + off
-    lateral = off[..., 0] * c - off[..., 2] * s
-    phase = np_gait_phase(lateral, M["fps"])
-    arg = phase[..., None] * np.arange(1, M["harmonics"] + 1, dtype=dt)
-    feats = np.stack([np.cos(arg), np.sin(arg)], axis=-1).reshape(Bn, T, -1)  # [cos k, sin k]
-    pA, pB, pC, pD, um, us, py, px0 = M["ps"]
-    un = (feats - um) / us
-    Xp = np_rollout(pA, un @ pB.T, px0)
-    ps_out = py + Xp @ pC.T + un @ pD.T  # heading-relative pelvis exp-map
-    cA, cB, cC, cD, cx0 = M["cascade"]
-    w = np.concatenate([ps_out, feats, np.ones((Bn, T, 1), dt)], axis=-1)
-    Xc = np_rollout(cA, w @ cB.T, cx0)
-    y = Xc @ cC.T + w @ cD.T
-    z, o = np.zeros_like(psi), np.ones_like(psi)
-    yaw = np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
-    orders, split = M["orders"], M["split"]
-    pelvis = np_matrix_to_euler(yaw @ np_rodrigues(ps_out), orders[0])
-    mats = np_rodrigues(y.reshape(Bn, T, -1, 3))
-    chains = []
-    for k in range(5):
-        ch, ords = mats[:, :, split[k] : split[k + 1]], orders[k + 1]
-        if all(o == ords[0] for o in ords):  # a CMU chain's joints share one order: one call
-            chains.append(np_matrix_to_euler(ch, ords[0]))
-        else:
-            chains.append(np.stack([np_matrix_to_euler(ch[:, :, j], order) for j, order in enumerate(ords)], axis=2))
-    return full, pelvis, tuple(chains)
-
-
-def numpy_synthesize(M: dict, paths: np.ndarray, chunk: int | None):
-    """numpy_batch over ``chunk`` paths at a time (the whole batch when None)."""
-    if chunk is None or chunk >= paths.shape[0]:
-        return numpy_batch(M, paths)
-    parts = [numpy_batch(M, paths[i : i + chunk]) for i in range(0, paths.shape[0], chunk)]
-    return (
-        np.concatenate([p[0] for p in parts]),
-        np.concatenate([p[1] for p in parts]),
-        tuple(np.concatenate([p[2][k] for p in parts]) for k in range(5)),
-    )
-
-
-def angle_diff(a, b):
-    return np.abs((np.asarray(a) - np.asarray(b) + 180.0) % 360.0 - 180.0)
 
 
 # ----------------------------------------------------------------------------- timing
@@ -328,7 +179,6 @@ def main(argv=None):
     ap.add_argument("--budget", type=float, default=30.0, help="seconds of warm runs per row (at least 2 rounds)")
     ap.add_argument("--memory-batch", type=int, default=8192, help="paths of the fresh-process memory probe (0: skip)")
     ap.add_argument("--cores", default="all", help="CPU ids to pin to, comma list, or 'all' (default)")
-    ap.add_argument("--peer", action="store_true", help="also time the numpy peer (table 2, one device)")
     ap.add_argument("--memory-probe", nargs=4, metavar=("B", "FRAMES", "KIND", "CHUNK"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.memory_probe:
@@ -383,20 +233,11 @@ def main(argv=None):
     del fns, res
 
     # -- table 2: batch sizes, one and all devices
-    peer = None
-    if args.peer:
-        try:
-            with jax.enable_x64(True):
-                peer = numpy_model(load_pretrained(), np.float32)
-        except SystemExit as e:
-            print(f"\n# numpy peer skipped: {e}")
     nd = len(devs)
     print(f"\n## 2. Euler angles (BVH orders) with the clean-up, {T} frames per path: one device against {nd} "
           "(char-frames/s; warm medians, interleaved)\n")
     cols = "| batch | chunk per device | bare rollout char-frames/s | 1 device compile s | 1 device char-frames/s | / bare |"
     cols += f" {nd} devices compile s | {nd} devices char-frames/s | {nd} / 1 devices |"
-    if peer is not None:
-        cols += " numpy char-frames/s |"
     print(cols)
     print("|---" * (cols.count("|") - 1) + "|")
     for B in args.batches:
@@ -410,9 +251,6 @@ def main(argv=None):
         }
         if nd > 1 and B >= nd:
             fns["all"] = lambda: synthesize_batch(model, sel, chunk=cn, devices=devs)
-        if peer is not None:
-            p_np = np.asarray(sel)
-            fns["numpy"] = lambda: numpy_synthesize(peer, p_np, c1)
         res = timed(fns, args.repeats, args.budget)
         rb, (f1, m1, _) = B * T / res["bare"][1], res["one"]
         row = f"| {B} | {c1 or '-'} | {fmt(rb)} | {max(f1 - m1, 0):.1f} | {fmt(B * T / m1)} | {B * T / m1 / rb:.2f} |"
@@ -421,8 +259,6 @@ def main(argv=None):
             row += f" {max(fa - ma, 0):.1f} | {fmt(B * T / ma)} | {m1 / ma:.2f}x |"
         else:
             row += " - | - | - |"
-        if peer is not None:
-            row += f" {fmt(B * T / res['numpy'][1])} |"
         print(row + f" peak RSS so far {rss_gib():.2f} GiB", flush=True)
         del fns, res
 
