@@ -103,7 +103,7 @@ def loo(data, held_out):
         s1 = tilts(synthesize(fixed, line, cleanup=False))[0][0]
         curve = path_from_spec(S_CURVE, speed=1.2, fps=model.fps, height=float(model.pelvis_height))
         for label, m, s in (("as identified", model, s0), (f"lowerback {turn:+.2f} deg about z", fixed, s1)):
-            r = evaluate(m, [motions[held]])
+            r = evaluate(m, [motions[held]]).to_dict()
             syn = r["trials"][0]["synthesis"]
             (_, l, rr), _, _ = tilts(synthesize(m, curve))
             f = lambda v: "-" if v is None else f"{v:.2f}"

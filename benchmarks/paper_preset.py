@@ -82,7 +82,7 @@ def main(argv=None):
                 continue
             PROJECTIONS.clear()
             model = identify_locomotion([m for j, m in enumerate(motions) if j != k], preset=preset)
-            r = evaluate(model, [motions[k]])
+            r = evaluate(model, [motions[k]]).to_dict()
             t = trial_signals(motions[k], model.spec)
             n_fit = int(round(0.5 * t.fps))
             u = np.asarray(ps_input(preset, t.full, path_features(preset, t.phase, t.speed, t.turn)))
