@@ -96,3 +96,26 @@ def interleaved(fns, repeats, counts=None):
 
 def median(xs):
     return statistics.median(xs) if xs else float("nan")
+
+
+def rss_gib() -> float:
+    """Peak resident memory of this process so far, GiB."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB on Linux
+
+
+def make_paths(model, n: int, frames: int):
+    """n line-arc-line paths (arc angles spread over -135..135 degrees), cropped to ``frames``."""
+    import numpy as np
+
+    from locojax.locomotion import path_from_spec
+
+    h, v = float(model.pelvis_height), float(model.walking_speed)
+    out = []
+    for a in np.linspace(-135.0, 135.0, n):
+        p = path_from_spec(f"line 4; arc 2 {a:.4f}; line 12", speed=v, fps=model.fps, height=h)
+        if p.shape[0] < frames:
+            raise RuntimeError(f"path of {p.shape[0]} frames is shorter than {frames}; lengthen the spec")
+        out.append(p[:frames])
+    return np.stack(out)

@@ -57,7 +57,6 @@ os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_t
 
 import argparse
 import json
-import resource
 import statistics
 import subprocess
 import time
@@ -73,26 +72,8 @@ from locojax.locomotion import (
     OUTPUT_KINDS,
     chain_cascade,
     load_pretrained,
-    path_from_spec,
     synthesize_batch,
 )
-
-
-
-def rss_gib() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB on Linux
-
-
-def make_paths(model, n: int, frames: int) -> np.ndarray:
-    """n line-arc-line paths (arc angles spread over -135..135 degrees), cropped to ``frames``."""
-    h, v = float(model.pelvis_height), float(model.walking_speed)
-    out = []
-    for a in np.linspace(-135.0, 135.0, n):
-        p = path_from_spec(f"line 4; arc 2 {a:.4f}; line 12", speed=v, fps=model.fps, height=h)
-        if p.shape[0] < frames:
-            raise RuntimeError(f"path of {p.shape[0]} frames is shorter than {frames}; lengthen the spec")
-        out.append(p[:frames])
-    return np.stack(out)
 
 
 # ----------------------------------------------------------------------------- timing
@@ -155,7 +136,7 @@ def memory_probe(B: int, frames: int, kind: str, chunk: int) -> None:
     """Run in a fresh process: one chunked synthesis, print peak RSS as JSON."""
     model = load_pretrained()
     base = hwm_gib()
-    paths = make_paths(model, B, frames)
+    paths = _bench.make_paths(model, B, frames)
     t0 = time.perf_counter()
     res = synthesize_batch(model, paths, output=kind, chunk=chunk)
     jax.block_until_ready(res)
@@ -196,7 +177,7 @@ def main(argv=None):
     model = load_pretrained()  # x64 off: float32 end to end
     T = args.frames
     n_max = max(max(args.batches), args.kinds_batch)
-    paths = make_paths(model, n_max, T)
+    paths = _bench.make_paths(model, n_max, T)
     rng = np.random.default_rng(0)
 
     def pick(B):
@@ -259,7 +240,7 @@ def main(argv=None):
             row += f" {max(fa - ma, 0):.1f} | {fmt(B * T / ma)} | {m1 / ma:.2f}x |"
         else:
             row += " - | - | - |"
-        print(row + f" peak RSS so far {rss_gib():.2f} GiB", flush=True)
+        print(row + f" peak RSS so far {_bench.rss_gib():.2f} GiB", flush=True)
         del fns, res
 
     # -- table 3: memory

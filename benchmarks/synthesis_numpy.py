@@ -43,7 +43,6 @@ if len(CORES) == 1:
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
 import argparse
-import resource
 import statistics
 import time
 
@@ -54,31 +53,13 @@ import numpy as np
 
 import locojax
 from locojax import simulate
-from locojax.locomotion import chain_cascade, euler_orders, load_pretrained, path_from_spec, synthesize_batch
+from locojax.locomotion import chain_cascade, euler_orders, load_pretrained, synthesize_batch
 from locojax.locomotion import MAX_LATERAL_ACCELERATION
 
 AXIS = {"X": 0, "Y": 1, "Z": 2}
 
 
-def rss_gib() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB on Linux
-
-
-def make_paths(model, n: int, frames: int) -> np.ndarray:
-    """n line-arc-line paths (arc angles spread over -135..135 degrees), cropped to ``frames``."""
-    h, v = float(model.pelvis_height), float(model.walking_speed)
-    out = []
-    for a in np.linspace(-135.0, 135.0, n):
-        p = path_from_spec(f"line 4; arc 2 {a:.4f}; line 12", speed=v, fps=model.fps, height=h)
-        if p.shape[0] < frames:
-            raise RuntimeError(f"path of {p.shape[0]} frames is shorter than {frames}; lengthen the spec")
-        out.append(p[:frames])
-    return np.stack(out)
-
-
 # ----------------------------------------------------------------------------- numpy peer
-
-
 
 
 def numpy_model(model, dtype) -> dict:
@@ -285,7 +266,7 @@ def check_peer(frames: int, n_paths: int):
     stops if float64 disagrees beyond 1e-6. Returns (all paths, the numpy matrices in float32)."""
     with jax.enable_x64(True):
         model64 = load_pretrained()
-        paths = make_paths(model64, max(n_paths, 4), frames)
+        paths = _bench.make_paths(model64, max(n_paths, 4), frames)
         check = paths[np.linspace(0, paths.shape[0] - 1, 4).round().astype(int)]
         ref = _as_tuple(synthesize_batch(model64, check, output="euler", dtype=jnp.float64, cleanup=False))
         M64 = numpy_model(model64, np.float64)
@@ -365,7 +346,7 @@ def main(argv=None):
         print(
             f"| {B} | {chunk or '-'} | {comp['locojax']:.1f} | {med['locojax']:.4g} ({len(res['locojax'][1])}) | "
             f"{rate['locojax']:.3g} | {med['numpy']:.4g} ({len(res['numpy'][1])}) | {rate['numpy']:.3g} | "
-            f"{rate['locojax'] / rate['numpy']:.2f}x | {rate['locojax+cleanup']:.3g} ({comp['locojax+cleanup']:.1f}) | {rss_gib():.2f} |",
+            f"{rate['locojax'] / rate['numpy']:.2f}x | {rate['locojax+cleanup']:.3g} ({comp['locojax+cleanup']:.1f}) | {_bench.rss_gib():.2f} |",
             flush=True,
         )
     first, warm = time_bare_rollout(model, 64, args.frames, args.repeats)
