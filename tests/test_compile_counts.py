@@ -66,15 +66,16 @@ def test_reading_a_file_compiles_nothing(cmu_dir):
     assert counts == {e: 0 for e in _EVENTS}
 
 
-def test_evaluate_and_synthesis_without_cleanup_compile_nothing_for_new_lengths(trials07):
+def test_evaluate_and_synthesis_compile_nothing_for_new_lengths(trials07):
     model = loco.load_pretrained()
     m = trials07[0]
     loco.evaluate(model, [_trim(m, m.n_frames - 5)])
     speed = float(model.walking_speed)
-    loco.synthesize(model, loco.path_from_spec("line 2", speed=speed, fps=model.fps), cleanup=False)
+    loco.synthesize(model, loco.path_from_spec("line 2", speed=speed, fps=model.fps))
     with _count_compilations() as counts:
         loco.evaluate(model, [_trim(m, m.n_frames - 17), _trim(trials07[1], trials07[1].n_frames - 9)])
-        loco.synthesize(model, loco.path_from_spec("line 2.5", speed=speed, fps=model.fps), cleanup=False)
+        # the foot-plant clean-up included: it runs on the host
+        loco.synthesize(model, loco.path_from_spec("line 2.5", speed=speed, fps=model.fps))
     assert counts == {e: 0 for e in _EVENTS}
 
 

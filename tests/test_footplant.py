@@ -3,11 +3,12 @@
 Independent references: bone lengths and plant positions from `Motion.world_transforms`
 (numpy forward kinematics, not the module's JAX one); the analytic two-bone IK against
 brute-force numerical solutions with scipy.optimize (reach, and the knee nearest the
-original among all solutions); jit against eager, vmap against per-item calls; the
+original among all solutions); jit against eager, the host (NumPy) evaluation against
+the jitted one, vmap against per-item calls; the
 project's `foot_skate` measure before and after.
 
-Cost: one pretrained-model synthesis (480 frames) serves most tests; the clean-up
-compiles once per clip length and dtype (about 10-20 s each on a loaded 2-core machine).
+Cost: one pretrained-model synthesis (480 frames) serves most tests; `clean_footplants`
+runs on the host, the jitted clean-up compiles once per clip length and dtype (about 10-20 s each on a loaded 2-core machine).
 """
 
 import jax
@@ -107,6 +108,27 @@ def test_jit_matches_eager(walk):
     jitted = footplant_cleanup_jit(rot, tr, off, options=FootplantOptions(), **static)
     for a, b in zip(eager, jitted):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-9)
+
+
+def _host_matches_jit(motion):
+    (rot, tr, off), static = _jit_args(motion)
+    host = footplant_cleanup(*(np.asarray(a) for a in (rot, tr, off)), **static)
+    jitted = footplant_cleanup_jit(rot, tr, off, **static)
+    for a, b in zip(host, jitted):
+        assert isinstance(a, np.ndarray)  # NumPy in, NumPy out: nothing ran through XLA
+        if a.dtype == bool:
+            np.testing.assert_array_equal(a, np.asarray(b))
+        else:
+            np.testing.assert_allclose(a, np.asarray(b), rtol=0, atol=1e-9)
+
+
+def test_host_matches_jit_on_synthesis(walk):
+    _host_matches_jit(walk.select_frames(slice(0, 240)))
+
+
+def test_host_matches_jit_on_a_recording(cmu_dir):
+    d = cmu_dir / "16"
+    _host_matches_jit(read_amc(d / "16_15.amc", d / "16.asf"))
 
 
 def test_batch_matches_per_item(walk):

@@ -68,9 +68,11 @@ The algorithm (`footplant_cleanup`), per leg ``(hip, knee, ankle, toe)``:
 6. **NaN-safe**: straight legs, parallel vectors and zero-length vectors go through
    double-``where`` guards (as in jaxlie), so values and gradients stay finite.
 
-Everything is pure JAX with static joint indices: `footplant_cleanup` can be jitted and
-vmapped (`footplant_cleanup_batch` is the jitted vmap over a batch of motions);
-`clean_footplants` is the numpy convenience on a `locojax.io.Motion`, and
+The maths is written once and runs in two namespaces, with static joint indices: on NumPy
+arrays on the host (nothing compiled, so cleaning one walk of a new length costs
+milliseconds, not a compilation), and on JAX arrays as pure JAX: `footplant_cleanup` can
+be jitted and vmapped (`footplant_cleanup_batch` is the jitted vmap over a batch of
+motions). `clean_footplants` is the host convenience on a `locojax.io.Motion`, and
 `clean_chain_rotations` works on the arrays of the synthesis pipeline (pelvis path,
 pelvis rotation, per-chain joint rotations).
 """
@@ -85,6 +87,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from .._xp import namespace as _ns
 from ..io import Motion, Skeleton
 
 
@@ -175,71 +178,160 @@ class Footplants(NamedTuple):
     root_offset: jax.Array
 
 
+# --------------------------------------------------------------------------- two namespaces
+#
+# Every function below runs on NumPy arrays (on the host: one walk of any length cleaned
+# without compiling anything) or on JAX arrays and tracers (jit, vmap, grad). The maths is
+# written once against ``xp``; the few lax primitives without a NumPy counterpart have
+# their host twin here.
+
+
+def _stop(x):
+    """``x`` with no gradient (NumPy arrays carry none)."""
+    return x if _ns(x) is np else lax.stop_gradient(x)
+
+
+def _set(a, idx, v, add: bool = False):
+    """``a`` with ``a[idx]`` set to (or, with ``add``, increased by) ``v``, ``a`` unchanged."""
+    if _ns(a, v) is not np:
+        return a.at[idx].add(v) if add else a.at[idx].set(v)
+    out = a.copy()
+    if add:
+        out[idx] += v
+    else:
+        out[idx] = v
+    return out
+
+
+_SEGMENT = {"sum": (jax.ops.segment_sum, np.add), "min": (jax.ops.segment_min, np.minimum),
+            "max": (jax.ops.segment_max, np.maximum)}
+
+
+def _segment(op: str, data, ids, n: int):
+    """Sum, min or max of ``data`` rows per segment id (``n`` segments; empty ones 0, +inf, -inf)."""
+    traced, ufunc = _SEGMENT[op]
+    if _ns(data, ids) is not np:
+        return traced(data, ids, num_segments=n)
+    if op == "sum":
+        init = 0
+    elif np.issubdtype(data.dtype, np.floating):
+        init = np.inf if op == "min" else -np.inf
+    else:
+        init = np.iinfo(data.dtype).max if op == "min" else np.iinfo(data.dtype).min
+    out = np.full((n,) + data.shape[1:], init, data.dtype)
+    ufunc.at(out, ids, data)
+    return out
+
+
+_WINDOW = {"min": (np.inf, lax.min), "max": (-np.inf, lax.max), "sum": (0.0, lax.add)}
+
+
+def _window(op: str, x, size: int):
+    """Min, max or sum of ``x`` over windows of ``size`` frames along axis 0 ("VALID")."""
+    if _ns(x) is not np:
+        init, fn = _WINDOW[op]
+        return lax.reduce_window(x, init, fn, (size,) + (1,) * (x.ndim - 1), (1,) * x.ndim, "VALID")
+    return getattr(np.lib.stride_tricks.sliding_window_view(x, size, axis=0), op)(axis=-1)
+
+
+def _cumulative(op: str, x, reverse: bool = False):
+    """Running max or min along axis 0."""
+    if _ns(x) is not np:
+        return (lax.cummax if op == "max" else lax.cummin)(x, reverse=reverse)
+    acc = (np.maximum if op == "max" else np.minimum).accumulate
+    return acc(x[::-1])[::-1] if reverse else acc(x)
+
+
+def _map(f, in_axes: tuple, out_axes: int, *args):
+    """``jax.vmap(f, in_axes, out_axes)(*args)``; on NumPy arguments a loop over the mapped axis."""
+    if _ns(*(a for a in args if a is not None)) is not np:
+        return jax.vmap(f, in_axes=in_axes, out_axes=out_axes)(*args)
+    n = next(a.shape[ax] for a, ax in zip(args, in_axes, strict=True) if ax is not None)
+    outs = [f(*(a if ax is None else np.take(a, i, axis=ax) for a, ax in zip(args, in_axes, strict=True)))
+            for i in range(n)]
+    if isinstance(outs[0], tuple):
+        return tuple(np.stack(parts, axis=out_axes) for parts in zip(*outs, strict=True))
+    return np.stack(outs, axis=out_axes)
+
+
 # --------------------------------------------------------------------------- safe maths
 
 
 def _tiny(dtype):
     # squared lengths below this count as zero (file units are cm or inches: bones are 1-100)
-    return 1e-20 if jnp.finfo(dtype).bits >= 64 else 1e-10
+    return 1e-20 if np.finfo(dtype).bits >= 64 else 1e-10
 
 
 def _sq(v):
-    return jnp.sum(v * v, axis=-1)
+    return (v * v).sum(axis=-1)
 
 
 def _safe_norm(v):
+    xp = _ns(v)
     sq = _sq(v)
     ok = sq > _tiny(v.dtype)
-    return jnp.where(ok, jnp.sqrt(jnp.where(ok, sq, 1.0)), 0.0)
+    return xp.where(ok, xp.sqrt(xp.where(ok, sq, 1.0)), 0.0)
 
 
 def _safe_sqrt(x):
     """sqrt(max(x, 0)) with a zero (not infinite) gradient at and below 0."""
+    xp = _ns(x)
     ok = x > _tiny(x.dtype)
-    return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), 0.0)
+    return xp.where(ok, xp.sqrt(xp.where(ok, x, 1.0)), 0.0)
 
 
 def _safe_normalize(v):
     """v / |v|, and the zero vector (zero gradient) where |v| is ~0."""
+    xp = _ns(v)
     sq = _sq(v)
     ok = sq > _tiny(v.dtype)
-    inv = jnp.where(ok, lax.rsqrt(jnp.where(ok, sq, 1.0)), 0.0)
+    safe = xp.where(ok, sq, 1.0)
+    inv = xp.where(ok, 1.0 / np.sqrt(safe) if xp is np else lax.rsqrt(safe), 0.0)
     return v * inv[..., None]
 
 
 def _safe_atan2(y, x):
+    xp = _ns(y, x)
     ok = (y * y + x * x) > _tiny(x.dtype)
-    return jnp.where(ok, jnp.arctan2(jnp.where(ok, y, 0.0), jnp.where(ok, x, 1.0)), 0.0)
+    return xp.where(ok, xp.arctan2(xp.where(ok, y, 0.0), xp.where(ok, x, 1.0)), 0.0)
 
 
 def _safe_acos(c):
-    c = jnp.clip(c, -1.0, 1.0)
+    xp = _ns(c)
+    c = xp.clip(c, -1.0, 1.0)
     s2 = 1.0 - c * c
     ok = s2 > _tiny(c.dtype)
-    s = jnp.where(ok, jnp.sqrt(jnp.where(ok, s2, 1.0)), 0.0)
-    return jnp.arctan2(s, c)
+    s = xp.where(ok, xp.sqrt(xp.where(ok, s2, 1.0)), 0.0)
+    return xp.arctan2(s, c)
 
 
 def _dot(a, b):
-    return jnp.sum(a * b, axis=-1)
+    return (a * b).sum(axis=-1)
+
+
+def _cross(a, b):
+    return _ns(a, b).cross(a, b)
 
 
 def _skew(v):
-    z = jnp.zeros_like(v[..., 0])
+    xp = _ns(v)
+    z = xp.zeros_like(v[..., 0])
     x, y, w = v[..., 0], v[..., 1], v[..., 2]
-    return jnp.stack(
-        [jnp.stack([z, -w, y], -1), jnp.stack([w, z, -x], -1), jnp.stack([-y, x, z], -1)], -2
+    return xp.stack(
+        [xp.stack([z, -w, y], -1), xp.stack([w, z, -x], -1), xp.stack([-y, x, z], -1)], -2
     )
 
 
 def _eye_like(v):
-    return jnp.broadcast_to(jnp.eye(3, dtype=v.dtype), v.shape[:-1] + (3, 3))
+    xp = _ns(v)
+    return xp.broadcast_to(xp.eye(3, dtype=v.dtype), v.shape[:-1] + (3, 3))
 
 
 def _axis_angle(axis, angle):
     """Rodrigues: rotation by ``angle`` about the unit ``axis`` (identity for a zero axis)."""
+    xp = _ns(axis, angle)
     K = _skew(axis)
-    s, c1 = jnp.sin(angle)[..., None, None], (1.0 - jnp.cos(angle))[..., None, None]
+    s, c1 = xp.sin(angle)[..., None, None], (1.0 - xp.cos(angle))[..., None, None]
     return _eye_like(axis) + s * K + c1 * (K @ K)
 
 
@@ -249,31 +341,32 @@ def _rotation_between(a, b, weight=None):
     Written on ``v = a^ x b^`` (not its unit axis) with a series branch for ``|v| -> 0``,
     so parallel (and zero) vectors give the identity with finite gradients.
     """
+    xp = _ns(a, b) if weight is None else _ns(a, b, weight)
     ua, ub = _safe_normalize(a), _safe_normalize(b)
-    v = jnp.cross(ua, ub)
+    v = _cross(ua, ub)
     c = _dot(ua, ub)
     s = _safe_norm(v)
     theta = _safe_atan2(s, c)  # (0, 0) when a or b is zero
-    w = jnp.ones_like(c) if weight is None else weight
+    w = xp.ones_like(c) if weight is None else weight
     ang = w * theta
     small = s < 1e-4
-    s_ = jnp.where(small, 1.0, s)
-    k1 = jnp.where(small, w, jnp.sin(ang) / s_)  # sin(w theta) / |v|
-    k2 = jnp.where(small, 0.5 * w * w, (1.0 - jnp.cos(ang)) / (s_ * s_))  # (1 - cos) / |v|^2
+    s_ = xp.where(small, 1.0, s)
+    k1 = xp.where(small, w, xp.sin(ang) / s_)  # sin(w theta) / |v|
+    k2 = xp.where(small, 0.5 * w * w, (1.0 - xp.cos(ang)) / (s_ * s_))  # (1 - cos) / |v|^2
     K = _skew(v)
     return _eye_like(v) + k1[..., None, None] * K + k2[..., None, None] * (K @ K)
 
 
 def _mv(R, v):
-    return jnp.einsum("...ab,...b->...a", R, v)
+    return _ns(R, v).einsum("...ab,...b->...a", R, v)
 
 
 def _mT(R):
-    return jnp.swapaxes(R, -1, -2)
+    return _ns(R).swapaxes(R, -1, -2)
 
 
 def _smoothstep(x):
-    x = jnp.clip(x, 0.0, 1.0)
+    x = _ns(x).clip(x, 0.0, 1.0)
     return x * x * (3.0 - 2.0 * x)
 
 
@@ -282,10 +375,11 @@ def _smoothstep(x):
 
 def _runs(c):
     """Per frame: the length of its run of equal values, and whether the run is interior."""
+    xp = _ns(c)
     T = c.shape[0]
-    change = jnp.concatenate([jnp.ones((1,), bool), c[1:] != c[:-1]])
-    rid = jnp.cumsum(change.astype(jnp.int32)) - 1
-    length = jax.ops.segment_sum(jnp.ones((T,), jnp.int32), rid, num_segments=T)[rid]
+    change = xp.concatenate([xp.ones((1,), bool), c[1:] != c[:-1]])
+    rid = xp.cumsum(change.astype(xp.int32)) - 1
+    length = _segment("sum", xp.ones((T,), xp.int32), rid, T)[rid]
     interior = (rid > 0) & (rid < rid[-1])
     return length, interior
 
@@ -307,35 +401,41 @@ def _close_gaps(c, min_frames: int):
 def _hysteresis(enter, leave, height, lift):
     """(time, k) bool: in contact from an ``enter`` frame until the next ``leave`` frame, or
     until ``height`` rises more than ``lift`` above its lowest value since the contact began."""
+    xp = _ns(enter, leave, height)
 
     def step(carry, inp):
         state, low = carry
         e, l_, h = inp
-        new = jnp.where(state, ~(l_ | (h - low > lift)), e)
-        low = jnp.where(new, jnp.where(state, jnp.minimum(low, h), h), jnp.inf)
+        new = xp.where(state, ~(l_ | (h - low > lift)), e)
+        low = xp.where(new, xp.where(state, xp.minimum(low, h), h), xp.inf)
         return (new, low), new
 
-    init = (jnp.zeros(enter.shape[1:], bool), jnp.full(enter.shape[1:], jnp.inf, height.dtype))
-    _, out = lax.scan(step, init, (enter, leave, height))
+    carry = (xp.zeros(enter.shape[1:], bool), xp.full(enter.shape[1:], xp.inf, height.dtype))
+    if xp is not np:
+        return lax.scan(step, carry, (enter, leave, height))[1]
+    out = np.empty(enter.shape, bool)
+    for t in range(enter.shape[0]):
+        carry, out[t] = step(carry, (enter[t], leave[t], height[t]))
     return out
 
 
 def _speed(x, fps):
     """Horizontal speed (central differences, one-sided at the ends) of (time, ..., 3) positions."""
-    d = jnp.concatenate([x[1:2] - x[0:1], 0.5 * (x[2:] - x[:-2]), x[-1:] - x[-2:-1]], axis=0)
-    return jnp.sqrt(d[..., 0] ** 2 + d[..., 2] ** 2) * fps
+    xp = _ns(x)
+    d = xp.concatenate([x[1:2] - x[0:1], 0.5 * (x[2:] - x[:-2]), x[-1:] - x[-2:-1]], axis=0)
+    return xp.sqrt(d[..., 0] ** 2 + d[..., 2] ** 2) * fps
 
 
 def _ground(y, window: int, percentile: float):
     """Ground level of each column of ``y`` (time, k): running min of the 5-frame median
     over +-``window`` frames, or (``window`` 0) the ``percentile`` percentile of the whole column."""
+    xp = _ns(y)
     T = y.shape[0]
     if window < 1:
-        return jnp.percentile(y, percentile, axis=0)[None]
-    pad = jnp.pad(y, ((2, 2), (0, 0)), mode="edge")
-    med = jnp.median(jnp.stack([pad[i : i + T] for i in range(5)]), axis=0)
-    big = jnp.pad(med, ((window, window), (0, 0)), mode="edge")
-    return lax.reduce_window(big, jnp.inf, lax.min, (2 * window + 1, 1), (1, 1), "VALID")
+        return xp.percentile(y, percentile, axis=0)[None]
+    pad = xp.pad(y, ((2, 2), (0, 0)), mode="edge")
+    med = xp.median(xp.stack([pad[i : i + T] for i in range(5)]), axis=0)
+    return _window("min", xp.pad(med, ((window, window), (0, 0)), mode="edge"), 2 * window + 1)
 
 
 def detect_contacts(feet, fps: float, metres_per_unit: float = 1.0, options: FootplantOptions = DEFAULT_OPTIONS):
@@ -348,24 +448,26 @@ def detect_contacts(feet, fps: float, metres_per_unit: float = 1.0, options: Foo
     toe-off, when the ankle moves although the foot is on the ground, are not ankle
     contacts (the toe contact covers toe-off). Hysteresis: enter below ``height_on`` and
     slower than ``speed_on``, leave above ``height_off``, faster than ``speed_off``, or
-    ``lift_off`` above the lowest point since the contact began; then gap closing and minimum duration. Thresholds in metres and m/s. Pure JAX (jit,
-    vmap); no gradient flows through the detection.
+    ``lift_off`` above the lowest point since the contact began; then gap closing and
+    minimum duration. Thresholds in metres and m/s. NumPy in, NumPy out (on the host), or
+    JAX (jit, vmap; no gradient flows through the detection).
     """
     o = options
+    xp = _ns(feet)
     T = feet.shape[0]
-    x = lax.stop_gradient(feet).reshape(T, -1, 3) * metres_per_unit
+    x = _stop(feet).reshape(T, -1, 3) * metres_per_unit
     h = (x[..., 1] - _ground(x[..., 1], round(o.ground_window * fps), o.ground_percentile)).reshape(feet.shape[:3])
     v = _speed(x, fps).reshape(feet.shape[:3])
     low, high = h < o.height_on, h > o.height_off
     slow, fast = v < o.speed_on, v > o.speed_off
     both_low = low[..., 0] & low[..., 1]
     either_high = high[..., 0] | high[..., 1]
-    enter = jnp.stack([both_low & slow[..., 0], low[..., 1] & slow[..., 1]], -1)
-    leave = jnp.stack([either_high | fast[..., 0], high[..., 1] | fast[..., 1]], -1)
+    enter = xp.stack([both_low & slow[..., 0], low[..., 1] & slow[..., 1]], -1)
+    leave = xp.stack([either_high | fast[..., 0], high[..., 1] | fast[..., 1]], -1)
     c = _hysteresis(enter.reshape(T, -1), leave.reshape(T, -1), h.reshape(T, -1), o.lift_off)
     gap, short = round(o.min_gap * fps), round(o.min_contact * fps)
-    fix = jax.vmap(lambda ci: _drop_short(_close_gaps(ci, gap), short), in_axes=1, out_axes=1)
-    return fix(c).reshape(feet.shape[:3])
+    fixed = _map(lambda ci: _drop_short(_close_gaps(ci, gap), short), (1,), 1, c)
+    return fixed.reshape(feet.shape[:3])
 
 
 # --------------------------------------------------------------------------- plants and targets
@@ -374,17 +476,18 @@ def detect_contacts(feet, fps: float, metres_per_unit: float = 1.0, options: Foo
 def _plants(c, x, weight, floor: bool):
     """Weighted mean position of each contact: (segments T + 1, 3), and each frame's segment
     id (T for none); with ``floor`` the plant's height is the lowest of the contact."""
+    xp = _ns(c, x, weight)
     T = c.shape[0]
-    prev = jnp.concatenate([jnp.zeros((1,), bool), c[:-1]])
-    sid = jnp.cumsum((c & ~prev).astype(jnp.int32)) - 1
-    sid = jnp.where(c, sid, T)
+    prev = xp.concatenate([xp.zeros((1,), bool), c[:-1]])
+    sid = xp.cumsum((c & ~prev).astype(xp.int32)) - 1
+    sid = xp.where(c, sid, T)
     cf = c.astype(x.dtype) * weight
-    n = jax.ops.segment_sum(cf, sid, num_segments=T + 1)
-    s = jax.ops.segment_sum(x * cf[:, None], sid, num_segments=T + 1)
-    p = s / jnp.maximum(n, 1e-30)[:, None]
+    n = _segment("sum", cf, sid, T + 1)
+    s = _segment("sum", x * cf[:, None], sid, T + 1)
+    p = s / xp.maximum(n, 1e-30)[:, None]
     if floor:
-        low = jax.ops.segment_min(jnp.where(c, x[:, 1], jnp.inf), sid, num_segments=T + 1)
-        p = p.at[:, 1].set(jnp.where(jnp.isfinite(low), low, p[:, 1]))
+        low = _segment("min", xp.where(c, x[:, 1], xp.inf), sid, T + 1)
+        p = _set(p, (slice(None), 1), xp.where(xp.isfinite(low), low, p[:, 1]))
     return p, sid
 
 
@@ -394,19 +497,21 @@ def _blend(c, disp, frames: int):
     Returns the (time, 3) displacement and the (time,) weights of the previous (or current)
     contact and of the next one: their sum is 1 in contact and 0 far from any.
     """
+    xp = _ns(c, disp)
     T = c.shape[0]
     dt = disp.dtype
-    idx = jnp.arange(T)
-    last = lax.cummax(jnp.where(c, idx, -1))
-    nxt = lax.cummin(jnp.where(c, idx, T), reverse=True)
+    idx = xp.arange(T)
+    last = _cumulative("max", xp.where(c, idx, -1))
+    nxt = _cumulative("min", xp.where(c, idx, T), reverse=True)
     has_l, has_n = last >= 0, nxt < T
     gap = nxt - last - 1
-    R = jnp.where(has_l & has_n & (gap + 1 <= 2 * frames), gap + 1, frames).astype(dt)
-    wl = jnp.where(has_l, _smoothstep(1.0 - (idx - last).astype(dt) / R), 0.0)
-    wn = jnp.where(has_n, _smoothstep(1.0 - (nxt - idx).astype(dt) / R), 0.0)
-    wl = jnp.where(c, 1.0, wl)
-    wn = jnp.where(c, 0.0, wn)
-    d = wl[:, None] * disp[jnp.clip(last, 0, T - 1)] + wn[:, None] * disp[jnp.clip(nxt, 0, T - 1)]
+    # (in contact gap + 1 is 0: those frames take weight 1 below, R = 1 keeps them finite)
+    R = xp.where(has_l & has_n & (gap + 1 <= 2 * frames), xp.maximum(gap + 1, 1), frames).astype(dt)
+    wl = xp.where(has_l, _smoothstep(1.0 - (idx - last).astype(dt) / R), 0.0)
+    wn = xp.where(has_n, _smoothstep(1.0 - (nxt - idx).astype(dt) / R), 0.0)
+    wl = xp.where(c, 1.0, wl)
+    wn = xp.where(c, 0.0, wn)
+    d = wl[:, None] * disp[xp.clip(last, 0, T - 1)] + wn[:, None] * disp[xp.clip(nxt, 0, T - 1)]
     return d, wl, wn
 
 
@@ -414,29 +519,31 @@ def _onto_reach(a, t, hip, foot_len, radius):
     """``a`` if the hip reaches it, else the nearest point to it that keeps the foot's length
     from the toe ``t`` and is ``radius`` from the hip (the circle where the two spheres meet;
     the point toward the hip when they do not meet)."""
+    xp = _ns(a, t, hip, foot_len, radius)
     to_hip = hip - t
-    D = jnp.maximum(_safe_norm(to_hip), _tiny(a.dtype))
+    D = xp.maximum(_safe_norm(to_hip), _tiny(a.dtype))
     u = _safe_normalize(to_hip)
-    x = jnp.clip((foot_len**2 - radius**2 + D**2) / (2.0 * D), -foot_len, foot_len)
+    x = xp.clip((foot_len**2 - radius**2 + D**2) / (2.0 * D), -foot_len, foot_len)
     rho = _safe_sqrt(foot_len**2 - x**2)
     centre = t + x[:, None] * u
     v = a - centre
     v = v - _dot(v, u)[:, None] * u
     p = centre + rho[:, None] * _safe_normalize(v)
-    return jnp.where((_sq(a - hip) > radius**2)[:, None], p, a)
+    return xp.where((_sq(a - hip) > radius**2)[:, None], p, a)
 
 
 def _leg_targets(ca, ct, xa, xt, wa, wt, hip, radius, foot_len, foot_len_t, frames, floor):
     """Ankle target, toe target and the ankle and toe weights of one leg (see the module
     docstring); ``wa``, ``wt`` weigh each frame in the mean that gives the plant."""
+    xp = _ns(ca, ct, xa, xt, wa, wt)
     T = ca.shape[0]
     pa, sa = _plants(ca, xa, wa, floor)
     pt, st = _plants(ct, xt, wt, floor)
     # a toe contact overlapping an ankle contact: put its plant at the foot's length from it
-    aseg = jax.ops.segment_max(jnp.where(ca & ct, sa, -1), st, num_segments=T + 1)
+    aseg = _segment("max", xp.where(ca & ct, sa, -1), st, T + 1)
     has = aseg >= 0
-    anchor = pa[jnp.clip(aseg, 0, T)]
-    pt = jnp.where(has[:, None], anchor + foot_len * _safe_normalize(pt - anchor), pt)
+    anchor = pa[xp.clip(aseg, 0, T)]
+    pt = xp.where(has[:, None], anchor + foot_len * _safe_normalize(pt - anchor), pt)
     dt_, wt_prev, wt_next = _blend(ct, pt[st] - xt, frames)
     t = xt + dt_
     wt = wt_prev + wt_next
@@ -453,28 +560,30 @@ def _leg_targets(ca, ct, xa, xt, wa, wt, hip, radius, foot_len, foot_len_t, fram
     # fades with the toe's, and gives way to an ankle contact about to start.
     on_sphere = t + foot_len_t[:, None] * _safe_normalize(a - t)
     on_sphere = _onto_reach(on_sphere, t, hip, foot_len_t, radius)
-    w = jnp.where(ct, 1.0 - ca.astype(a.dtype), wt * (1.0 - jnp.where(ca, 1.0, wa_next)))
+    w = xp.where(ct, 1.0 - ca.astype(a.dtype), wt * (1.0 - xp.where(ca, 1.0, wa_next)))
     a = a + w[:, None] * (on_sphere - a)
     return a, t, wa_prev + wa_next, wt
 
 
 def _reach(hip, target, radius, drop, shift):
     """Hip-target distance left after the largest allowed root drop and shift, minus ``radius``."""
+    xp = _ns(hip, target, radius)
     d = target - hip
-    rho = jnp.sqrt(d[..., 0] ** 2 + d[..., 2] ** 2)
+    rho = xp.sqrt(d[..., 0] ** 2 + d[..., 2] ** 2)
     dy = hip[..., 1] - target[..., 1]
-    dy = jnp.where(dy > 0, jnp.maximum(dy - drop, 0.0), -dy)
-    rho = jnp.maximum(rho - shift, 0.0)
-    return jnp.sqrt(rho * rho + dy * dy) - radius
+    dy = xp.where(dy > 0, xp.maximum(dy - drop, 0.0), -dy)
+    rho = xp.maximum(rho - shift, 0.0)
+    return xp.sqrt(rho * rho + dy * dy) - radius
 
 
 def _smooth_upper(x, k: int):
     """A smooth signal >= x (x >= 0): running max over +-2k, then two box filters of +-k."""
     if k < 1:
         return x
-    m = lax.reduce_window(jnp.pad(x, (2 * k, 2 * k), mode="edge"), -jnp.inf, lax.max, (4 * k + 1,), (1,), "VALID")
+    xp = _ns(x)
+    m = _window("max", xp.pad(x, (2 * k, 2 * k), mode="edge"), 4 * k + 1)
     for _ in range(2):
-        m = lax.reduce_window(jnp.pad(m, (k, k), mode="edge"), 0.0, lax.add, (2 * k + 1,), (1,), "VALID") / (2 * k + 1)
+        m = _window("sum", xp.pad(m, (k, k), mode="edge"), 2 * k + 1) / (2 * k + 1)
     return m
 
 
@@ -483,6 +592,7 @@ def _root_offset(hips, targets, radii, drop_max, shift_max, k):
 
     ``hips``, ``targets``: (time, legs, 3); ``radii``: (time, legs).
     """
+    xp = _ns(hips, targets, radii)
     d = targets - hips
     rho2 = d[..., 0] ** 2 + d[..., 2] ** 2
     dy = hips[..., 1] - targets[..., 1]
@@ -490,20 +600,20 @@ def _root_offset(hips, targets, radii, drop_max, shift_max, k):
     # lower the root: the largest drop any leg needs (capped), smoothed
     need = dy - _safe_sqrt(r2 - rho2)
     far = (_sq(d) > r2) & (dy > 0)
-    drop = _smooth_upper(jnp.max(jnp.where(far, jnp.clip(need, 0.0, drop_max), 0.0), axis=1), k)
+    drop = _smooth_upper(xp.where(far, xp.clip(need, 0.0, drop_max), 0.0).max(axis=1), k)
     # then shift it horizontally toward the targets still out of reach (capped, smoothed)
     dy2 = d[..., 1] + drop[:, None]
-    flat = jnp.stack([d[..., 0], d[..., 2]], -1)
-    need = jnp.maximum(_safe_norm(flat) - _safe_sqrt(r2 - dy2 * dy2), 0.0)
-    shift = jnp.sum(need[..., None] * _safe_normalize(flat), axis=1)  # (time, 2)
+    flat = xp.stack([d[..., 0], d[..., 2]], -1)
+    need = xp.maximum(_safe_norm(flat) - _safe_sqrt(r2 - dy2 * dy2), 0.0)
+    shift = (need[..., None] * _safe_normalize(flat)).sum(axis=1)  # (time, 2)
     norm = _safe_norm(shift)
     big = norm > shift_max
-    shift = shift * jnp.where(big, shift_max / jnp.where(big, norm, 1.0), 1.0)[:, None]
+    shift = shift * xp.where(big, shift_max / xp.where(big, norm, 1.0), 1.0)[:, None]
 
     def signed(v):
-        return _smooth_upper(jnp.maximum(v, 0.0), k) - _smooth_upper(jnp.maximum(-v, 0.0), k)
+        return _smooth_upper(xp.maximum(v, 0.0), k) - _smooth_upper(xp.maximum(-v, 0.0), k)
 
-    return jnp.stack([signed(shift[:, 0]), -drop, signed(shift[:, 1])], -1)
+    return xp.stack([signed(shift[:, 0]), -drop, signed(shift[:, 1])], -1)
 
 
 # --------------------------------------------------------------------------- IK
@@ -525,15 +635,16 @@ def two_bone_ik(hip, knee, ankle, target, hinge=None, pole=None):
     is ``G @ W_hip`` and the new knee world rotation ``G @ K @ W_knee``; bone lengths are
     unchanged because only rotations are.
     """
+    xp = _ns(hip, knee, ankle, target)
     thigh, shin = knee - hip, ankle - knee
     l1, l2 = _safe_norm(thigh), _safe_norm(shin)
-    cross = jnp.cross(thigh, shin)
-    denom = jnp.maximum(l1 * l2, _tiny(hip.dtype))
-    sign = jnp.ones_like(l1)
+    cross = _cross(thigh, shin)
+    denom = xp.maximum(l1 * l2, _tiny(hip.dtype))
+    sign = xp.ones_like(l1)
     if hinge is not None:
         # the knee bends forward about the hinge: a hyperextended knee has negative bend
         h = _safe_normalize(hinge)
-        sign = jnp.where(_dot(cross, h) >= 0, 1.0, -1.0)
+        sign = xp.where(_dot(cross, h) >= 0, 1.0, -1.0)
         n = _safe_normalize(sign[..., None] * cross + 1e-3 * (l1 * l2)[..., None] * h)
     else:
         n = _safe_normalize(cross)
@@ -556,10 +667,10 @@ def two_bone_ik(hip, knee, ankle, target, hinge=None, pole=None):
         p = pole - hip
     p = p - _dot(p, u)[..., None] * u
     k = (knee2 - hip) - _dot(knee2 - hip, u)[..., None] * u
-    psi = _safe_atan2(_dot(u, jnp.cross(k, p)), _dot(k, p))
+    psi = _safe_atan2(_dot(u, _cross(k, p)), _dot(k, p))
     # the swivel plane is only defined for a bent leg: full weight once the thigh is 3 degrees
     # off the hip-target line (a knee bend of about 6 degrees), none for a straight leg
-    bend = _safe_norm(k) / jnp.maximum(l1, _tiny(hip.dtype))
+    bend = _safe_norm(k) / xp.maximum(l1, _tiny(hip.dtype))
     psi = psi * _smoothstep(bend / math.sin(math.radians(3.0)))
     G = _axis_angle(u, psi) @ Q
     return G, K
@@ -599,7 +710,11 @@ def footplant_cleanup(
     metres_per_unit: float = 1.0,
     options: FootplantOptions = DEFAULT_OPTIONS,
 ) -> Footplants:
-    """Foot-plant clean-up of one motion (pure JAX: jit with the last five arguments static, vmap).
+    """Foot-plant clean-up of one motion.
+
+    On NumPy arrays it runs on the host (nothing is compiled: one walk of any length is
+    cleaned in milliseconds); on JAX arrays it is pure JAX (jit with the last five
+    arguments static, vmap, grad), with the same maths.
 
     Arguments:
         rotations: ``(time, joints, 3, 3)`` local rotations (``v_parent = R v_child``).
@@ -625,6 +740,7 @@ def footplant_cleanup(
     T = rotations.shape[0]
     if T < 3:
         raise ValueError(f"footplant_cleanup needs at least 3 frames, got {T}")
+    xp = _ns(rotations, translations)
     dtype = rotations.dtype
     translations = translations.astype(dtype)
     W, P = _fk(rotations, translations, parents, _chain_to(parents, [leg[3] for leg in legs]))
@@ -635,36 +751,36 @@ def footplant_cleanup(
     smooth = round(o.root_smooth * fps)
 
     def per_leg(k, src):
-        return jnp.stack([src[leg[k]] for leg in legs], axis=1)
+        return xp.stack([src[leg[k]] for leg in legs], axis=1)
 
     hip, knee, ankle, toe = (per_leg(k, P) for k in range(4))  # (T, legs, 3)
     w_hip, w_knee, w_ankle = (per_leg(k, W) for k in range(3))  # (T, legs, 3, 3)
-    tr_knee, tr_ankle, tr_toe = (jnp.stack([translations[:, leg[k]] for leg in legs], axis=1) for k in (1, 2, 3))
+    tr_knee, tr_ankle, tr_toe = (xp.stack([translations[:, leg[k]] for leg in legs], axis=1) for k in (1, 2, 3))
 
-    c0 = detect_contacts(jnp.stack([ankle, toe], axis=2), fps, metres_per_unit, o)
+    c0 = detect_contacts(xp.stack([ankle, toe], axis=2), fps, metres_per_unit, o)
 
     l1, l2 = _safe_norm(tr_knee), _safe_norm(tr_ankle)
-    radius = jnp.minimum(jnp.maximum(o.max_extension * (l1 + l2), _safe_norm(ankle - hip)), l1 + l2)  # (T, legs)
+    radius = xp.minimum(xp.maximum(o.max_extension * (l1 + l2), _safe_norm(ankle - hip)), l1 + l2)  # (T, legs)
     foot_t = _safe_norm(tr_toe)
-    foot_mean = jnp.mean(foot_t, axis=0)
+    foot_mean = foot_t.mean(axis=0)
 
     # plants: means over each contact weighted toward its stillest frames
-    v = _speed(lax.stop_gradient(jnp.stack([ankle, toe], axis=2)) * metres_per_unit, fps)  # (T, legs, 2)
+    v = _speed(_stop(xp.stack([ankle, toe], axis=2)) * metres_per_unit, fps)  # (T, legs, 2)
     still = 1.0 / (1.0 + (v / o.plant_speed) ** 2)
-    plan = jax.vmap(
-        lambda ca, ct, xa, xt, wa, wt, h, r, fl, flt: _leg_targets(
-            ca, ct, xa, xt, wa, wt, h, r, fl, flt, frames, o.plant_on_floor
-        ),
-        in_axes=(1, 1, 1, 1, 1, 1, 1, 1, 0, 1),
-        out_axes=1,
-    )
-    drop_short = jax.vmap(lambda ci: _drop_short(ci, short), in_axes=1, out_axes=1)
-    frozen = [lax.stop_gradient(x) for x in (hip, radius)]
+    def plan(*args):
+        return _map(
+            lambda ca, ct, xa, xt, wa, wt, h, r, fl, flt: _leg_targets(
+                ca, ct, xa, xt, wa, wt, h, r, fl, flt, frames, o.plant_on_floor
+            ),
+            (1, 1, 1, 1, 1, 1, 1, 1, 0, 1), 1, *args,
+        )
+
+    frozen = [_stop(x) for x in (hip, radius)]
 
     def round_(i, carry):
         c, _ = carry
         tg = plan(c[..., 0], c[..., 1], ankle, toe, still[..., 0], still[..., 1], hip, radius, foot_mean, foot_t)
-        a_tg, t_tg = lax.stop_gradient(tg[0]), lax.stop_gradient(tg[1])
+        a_tg, t_tg = _stop(tg[0]), _stop(tg[1])
         strict = _reach(frozen[0], a_tg, frozen[1], 0.0, 0.0) > 0
         loose = _reach(frozen[0], a_tg, frozen[1], drop_max, shift_max) > 0
         toe_far = _reach(frozen[0], t_tg, frozen[1] + foot_mean[None], drop_max, shift_max) > 0
@@ -674,18 +790,24 @@ def footplant_cleanup(
         # adjustment cannot bring it within the leg's and the foot's length, end that too.
         ca = c[..., 0] & ~loose & ~(strict & c[..., 1])
         ct = c[..., 1] & ~(toe_far & ~ca)
-        trimmed = drop_short(jnp.stack([ca, ct], -1).reshape(T, -1)).reshape(c.shape)
-        return jnp.where(i < o.trim_passes, trimmed, c), tg
+        trimmed = _map(lambda ci: _drop_short(ci, short), (1,), 1, xp.stack([ca, ct], -1).reshape(T, -1)).reshape(c.shape)
+        return xp.where(i < o.trim_passes, trimmed, c), tg
 
     init = (c0, (ankle, toe, foot_t, foot_t))
-    c, (a_target, t_target, _, w_toe) = lax.fori_loop(0, o.trim_passes + 1, round_, init)
+    if xp is np:
+        carry = init
+        for i in range(o.trim_passes + 1):
+            carry = round_(i, carry)
+    else:
+        carry = lax.fori_loop(0, o.trim_passes + 1, round_, init)
+    c, (a_target, t_target, _, w_toe) = carry
 
     delta = _root_offset(hip, a_target, radius, drop_max, shift_max, smooth)
 
     # hinge axis for straight legs: the walk's mean knee axis, in the hip's frame
-    n_loc = _mv(_mT(w_hip), jnp.cross(knee - hip, ankle - knee))
-    axis = _safe_normalize(jnp.sum(lax.stop_gradient(n_loc), axis=0) + jnp.array([[_tiny(dtype), 0.0, 0.0]], dtype))
-    hinge = _mv(w_hip, jnp.broadcast_to(axis[None], w_hip.shape[:-1]))
+    n_loc = _mv(_mT(w_hip), _cross(knee - hip, ankle - knee))
+    axis = _safe_normalize(_stop(n_loc).sum(axis=0) + xp.array([[_tiny(dtype), 0.0, 0.0]], dtype))
+    hinge = _mv(w_hip, xp.broadcast_to(axis[None], w_hip.shape[:-1]))
     d3 = delta[:, None]
     G, Kr = two_bone_ik(hip + d3, knee + d3, ankle + d3, a_target, hinge=hinge)
     new_hip = G @ w_hip
@@ -695,17 +817,18 @@ def footplant_cleanup(
 
     new_rot = rotations
     for i, (h, k, a, _) in enumerate(legs):
-        new_rot = new_rot.at[:, h].set(_mT(W[parents[h]]) @ new_hip[:, i])
-        new_rot = new_rot.at[:, k].set(_mT(new_hip[:, i]) @ new_knee[:, i])
-        new_rot = new_rot.at[:, a].set(_mT(new_knee[:, i]) @ new_foot[:, i])
-    new_tr = translations.at[:, 0].add(delta)
+        new_rot = _set(new_rot, (slice(None), h), _mT(W[parents[h]]) @ new_hip[:, i])
+        new_rot = _set(new_rot, (slice(None), k), _mT(new_hip[:, i]) @ new_knee[:, i])
+        new_rot = _set(new_rot, (slice(None), a), _mT(new_knee[:, i]) @ new_foot[:, i])
+    new_tr = _set(translations, (slice(None), 0), delta, add=True)
     return Footplants(new_rot, new_tr, c, delta)
 
 
 _STATIC = ("parents", "legs", "fps", "metres_per_unit", "options")
-# One walk is cleaned once, and LLVM's optimisation of this program costs more than it
-# gains: without it the compile takes half the CPU time (about 3 s instead of 6 s) and
-# cleaning 800 frames 0.2 s instead of 0.09 s, with the same results.
+# A motion of one shape is seldom cleaned many times on a device, and LLVM's optimisation
+# of this program costs more than it gains: without it the compile takes half the CPU time
+# (about 3 s instead of 6 s) and cleaning 800 frames 0.2 s instead of 0.09 s, with the
+# same results. (`clean_footplants` runs on the host and compiles nothing.)
 footplant_cleanup_jit = jax.jit(
     footplant_cleanup, static_argnames=_STATIC, compiler_options={"xla_backend_optimization_level": 0}
 )
@@ -777,10 +900,10 @@ def clean_footplants(motion: Motion, spec=None, *, options: FootplantOptions | N
     o = _options(options, overrides)
     sk = motion.skeleton
     legs = leg_joints(sk, spec)
-    res = footplant_cleanup_jit(
-        jnp.asarray(motion.rotations, jnp.float64),
-        jnp.asarray(motion.translations, jnp.float64),
-        jnp.asarray(sk.offsets, jnp.float64),
+    res = footplant_cleanup(
+        np.asarray(motion.rotations, np.float64),
+        np.asarray(motion.translations, np.float64),
+        np.asarray(sk.offsets, np.float64),
         parents=tuple(sk.parents),
         legs=legs,
         fps=float(motion.frame_rate),
