@@ -223,15 +223,33 @@ def _segment(op: str, data, ids, n: int):
     return out
 
 
-_WINDOW = {"min": (np.inf, lax.min), "max": (-np.inf, lax.max), "sum": (0.0, lax.add)}
-
-
 def _window(op: str, x, size: int):
-    """Min, max or sum of ``x`` over windows of ``size`` frames along axis 0 ("VALID")."""
-    if _ns(x) is not np:
-        init, fn = _WINDOW[op]
-        return lax.reduce_window(x, init, fn, (size,) + (1,) * (x.ndim - 1), (1,) * x.ndim, "VALID")
-    return getattr(np.lib.stride_tricks.sliding_window_view(x, size, axis=0), op)(axis=-1)
+    """Min, max or sum of ``x`` over windows of ``size`` frames along axis 0 ("VALID").
+
+    Min and max by doubling (windows of 1, 2, 4, ... frames, then two overlapping ones:
+    min and max are idempotent, so the overlap is free): about log2(size) operations per
+    frame instead of ``size`` (XLA's CPU reduce_window is direct), exact either way.
+    """
+    xp = _ns(x)
+    if op == "sum":
+        if xp is np:
+            return np.lib.stride_tricks.sliding_window_view(x, size, axis=0).sum(axis=-1)
+        return lax.reduce_window(x, 0.0, lax.add, (size,) + (1,) * (x.ndim - 1), (1,) * x.ndim, "VALID")
+    pick = xp.minimum if op == "min" else xp.maximum
+    m, w = x, 1
+    while 2 * w <= size:
+        m = pick(m[: m.shape[0] - w], m[w:])
+        w *= 2
+    if w < size:
+        m = pick(m[: m.shape[0] - (size - w)], m[size - w :])
+    return m
+
+
+def _median5(a, b, c, d, e):
+    """Elementwise median of five arrays with seven min/max (a sort network; exact)."""
+    xp = _ns(a, b, c, d, e)
+    lo, hi = xp.maximum(xp.minimum(a, b), xp.minimum(c, d)), xp.minimum(xp.maximum(a, b), xp.maximum(c, d))
+    return xp.maximum(xp.minimum(e, lo), xp.minimum(xp.maximum(e, lo), hi))
 
 
 def _cumulative(op: str, x, reverse: bool = False):
@@ -434,7 +452,7 @@ def _ground(y, window: int, percentile: float):
     if window < 1:
         return xp.percentile(y, percentile, axis=0)[None]
     pad = xp.pad(y, ((2, 2), (0, 0)), mode="edge")
-    med = xp.median(xp.stack([pad[i : i + T] for i in range(5)]), axis=0)
+    med = _median5(*(pad[i : i + T] for i in range(5)))
     return _window("min", xp.pad(med, ((window, window), (0, 0)), mode="edge"), 2 * window + 1)
 
 
@@ -932,22 +950,38 @@ def clean_chain_rotations(
     """
     T = pelvis_position.shape[0]
     dtype = pelvis_position.dtype
-    J = skeleton.n_joints
+    parents = tuple(skeleton.parents)
     pelvis = skeleton.index(spec.pelvis)
     offsets = jnp.asarray(skeleton.offsets).astype(dtype)
     chain = []
     j = pelvis
     while j > 0:
         chain.append(j)
-        j = skeleton.parents[j]
+        j = parents[j]
     above = jnp.sum(offsets[jnp.array(chain, dtype=jnp.int32)], axis=0) if chain else jnp.zeros(3, dtype)
-    idx = [skeleton.index(n) for _, joints in spec.chains for n in joints]
-    mats = jnp.concatenate([pelvis_rotation[:, None].astype(dtype)] + [r.astype(dtype) for r in chain_rotations], axis=1)
-    rot = jnp.broadcast_to(jnp.eye(3, dtype=dtype), (T, J, 3, 3)).at[:, jnp.array([pelvis] + idx)].set(mats)
-    tr = jnp.broadcast_to(offsets[None], (T, J, 3))
+    # Only the joints from the root to the toes enter the clean-up (its forward kinematics
+    # and IK), so the pose is assembled on them alone: a third of the CMU skeleton's joints.
+    legs = leg_joints(skeleton, spec)
+    need = _chain_to(parents, [leg[3] for leg in legs])
+    sub = {j: i for i, j in enumerate(need)}
+    given = {pelvis: pelvis_rotation.astype(dtype)}
+    for (_, joints), r in zip(spec.chains, chain_rotations, strict=True):
+        given.update((skeleton.index(n), r[:, k].astype(dtype)) for k, n in enumerate(joints))
+    eye = jnp.broadcast_to(jnp.eye(3, dtype=dtype), (T, 3, 3))
+    rot = jnp.stack([given.get(j, eye) for j in need], axis=1)
+    tr = jnp.broadcast_to(offsets[jnp.array(need)][None], (T, len(need), 3))
     tr = tr.at[:, 0].set(pelvis_position / skeleton.metres_per_unit - above[None])
-    res = footplant_cleanup(rot, tr, offsets, tuple(skeleton.parents), leg_joints(skeleton, spec), fps,
-                            skeleton.metres_per_unit, options)
+    res = footplant_cleanup(
+        rot, tr, offsets[jnp.array(need)], tuple(sub[parents[j]] if parents[j] >= 0 else -1 for j in need),
+        tuple(tuple(sub[j] for j in leg) for leg in legs), fps, skeleton.metres_per_unit, options,
+    )
     new_pos = (res.translations[:, 0] + above[None]) * skeleton.metres_per_unit
-    out = [res.rotations[:, jnp.array([skeleton.index(n) for n in joints])] for _, joints in spec.chains]
-    return new_pos, res.rotations[:, pelvis], tuple(out)
+    out = []
+    for (_, joints), r in zip(spec.chains, chain_rotations, strict=True):
+        idx = [skeleton.index(n) for n in joints]
+        if not any(j in sub for j in idx):
+            out.append(r)
+            continue
+        out.append(jnp.stack([res.rotations[:, sub[j]] if j in sub else r[:, k].astype(dtype) for k, j in enumerate(idx)], 1))
+    # the clean-up changes hip, knee and ankle rotations and the root position only
+    return new_pos, pelvis_rotation.astype(dtype), tuple(out)
