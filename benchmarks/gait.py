@@ -21,7 +21,15 @@ log-log), and at each benchmark speed the straight recorded walks within 0.2 m/s
 held-out one (VAF per chain with the real pelvis path driving; gait figures of the
 model walking the trial's main path as an artificial path, beside the recording's).
 
-    python benchmarks/gait.py [--model PATH] [--data DIR] [--seconds 60] [--reference 16 07] [--loo] [--presets heading paper]
+``--ceiling``: how much of each held-out subject-16 trial a model driven by the stride
+phase, speed and lateral acceleration could explain at best, with no dynamics: each
+chain's joint angles regressed (least squares) on the harmonics [1, cos k phi, sin k phi],
+k <= 3, of the legs' own stride phase (the recorded one, not an estimate from the path),
+each times 1, the speed and the bounded lateral acceleration (27 features), fitted on
+the other fourteen trials ("across trials": what generalises), and on the held-out trial
+itself ("own fit": how much of it those inputs can describe at all).
+
+    python benchmarks/gait.py [--model PATH] [--data DIR] [--seconds 60] [--reference 16 07] [--loo] [--presets heading paper] [--ceiling]
 
 A goals table checks the targets for synthesis (cadence within 10 % of the recorded
 relation and steady within 3 %, bob and sway within 30 % of the straight recordings of
@@ -54,14 +62,17 @@ from locojax import io
 from locojax.datasets import CMU_ACKNOWLEDGEMENT, cmu_data_dir
 from locojax.locomotion import (
     DEFAULT_PRESET,
+    MAX_LATERAL_ACCELERATION,
     LocomotionModel,
     cadence_over_time,
+    chain_vaf,
     evaluate,
     gait_statistics,
     identify_locomotion,
     load_pretrained,
     path_from_spec,
     synthesize,
+    trial_signals,
 )
 
 SPEEDS = (0.8, 1.2, 1.6)
@@ -319,6 +330,42 @@ def loo(recs: dict, presets, held_out=None) -> None:
                   + " | ".join(f"{v:.1f}" for v in chains.values()) + f" | {gait} | |", flush=True)
 
 
+def _ceiling_features(sig) -> np.ndarray:
+    h = [np.ones_like(sig.phase)]
+    for k in range(1, 4):
+        h += [np.cos(k * sig.phase), np.sin(k * sig.phase)]
+    H = np.stack(h, axis=1)
+    lateral = np.clip(sig.speed * sig.turn, -MAX_LATERAL_ACCELERATION, MAX_LATERAL_ACCELERATION)[:, None]
+    return np.concatenate([H, H * sig.speed[:, None], H * lateral], axis=1)
+
+
+def ceiling(recs: dict) -> None:
+    names = [n for n in SUBJECT_16 if n in recs]
+    spec = load_pretrained().spec
+    sig = {n: trial_signals(recs[n][1], spec) for n in names}
+    X = {n: _ceiling_features(sig[n]) for n in names}
+    print("\n## Static ceiling over subject 16: legs' stride phase x (1, speed, lateral acceleration), no dynamics\n")
+    print("| trial | kind | across trials: mean VAF | S1 | S2 | S3 | S4 | S5 | own fit: mean VAF | S1 | S2 | S3 | S4 | S5 |")
+    print("|" + "---|" * 14)
+    rows = []
+    for held in names:
+        train = [n for n in names if n != held]
+        across, own = [], []
+        for c in range(5):
+            W = np.linalg.lstsq(np.concatenate([X[n] for n in train]),
+                                np.concatenate([sig[n].chains[c] for n in train]), rcond=None)[0]
+            across.append(chain_vaf(sig[held].chains[c], X[held] @ W))
+            W = np.linalg.lstsq(X[held], sig[held].chains[c], rcond=None)[0]
+            own.append(chain_vaf(sig[held].chains[c], X[held] @ W))
+        rows.append((held, np.mean(across), np.mean(own)))
+        print(f"| {held} | {SUBJECT_16[held]} | {np.mean(across):.1f} | " + " | ".join(f"{v:.1f}" for v in across)
+              + f" | {np.mean(own):.1f} | " + " | ".join(f"{v:.1f}" for v in own) + " |", flush=True)
+    for group in ("all", "straight", "veer", "turn"):
+        sel = [r for r in rows if group == "all" or SUBJECT_16[r[0]].startswith(group)]
+        print(f"| **mean, {group}** | {len(sel)} trials | **{np.mean([r[1] for r in sel]):.1f}** |" + " |" * 5
+              + f" **{np.mean([r[2] for r in sel]):.1f}** |" + " |" * 5)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", default=None, help="model file (default: the pretrained model)")
@@ -331,6 +378,7 @@ def main(argv=None):
     ap.add_argument("--reference", nargs="+", default=["16", "07"], choices=["16", "07"],
                     help="subjects whose straight walks are the bob / sway / skate reference in the goals table")
     ap.add_argument("--no-synthesis", action="store_true", help="skip the artificial-path walks")
+    ap.add_argument("--ceiling", action="store_true", help="static stride-phase ceiling over subject 16")
     args = ap.parse_args(argv)
 
     model = LocomotionModel.load(args.model) if args.model else load_pretrained()
@@ -353,6 +401,10 @@ def main(argv=None):
         if not recs:
             sys.exit("--loo needs the CMU subject-16 trials")
         loo(recs, args.presets, args.loo_trials)
+    if args.ceiling:
+        if not recs:
+            sys.exit("--ceiling needs the CMU subject-16 trials")
+        ceiling(recs)
 
 
 if __name__ == "__main__":
