@@ -291,12 +291,13 @@ def loo(recs: dict, presets, held_out=None) -> None:
     print(f"\n## Leave-one-out over subject 16 ({len(names)} trials; identify on the others, evaluate the held-out one)\n")
     print("VAF: real pelvis path driving, initial states from the first 0.5 s. Gait: the model walking the "
           "trial's main path as an artificial path (syn) beside the recording (rec).\n")
-    keys = ("cadence", "stride_length", "bob", "sway", "lean_into_turns", "foot_skate", "skate_gmd")
-    scales = (1.0, 1.0, 1e3, 1e3, 1.0, 100.0, 100.0)
-    digits = (1, 2, 1, 1, 1, 1, 1)
+    keys = ("cadence", "stride_length", "bob", "sway", "lean_into_turns", "foot_skate", "skate_gmd",
+            "foot_skate_cleaned", "skate_gmd_cleaned")
+    scales = (1.0, 1.0, 1e3, 1e3, 1.0, 100.0, 100.0, 100.0, 100.0)
+    digits = (1, 2, 1, 1, 1, 1, 1, 1, 1)
     print("| preset | trial | kind | mean VAF | S1 | S2 | S3 | S4 | S5 | cadence syn/rec | stride | bob mm | sway mm "
-          "| lean | skate % | GMD % | identify s |")
-    print("|" + "---|" * 17)
+          "| lean | skate % | GMD % | skate % after clean-up | GMD % after clean-up | identify s |")
+    print("|" + "---|" * 19)
     for preset in presets:
         rows = []
         for k in folds:
@@ -308,7 +309,7 @@ def loo(recs: dict, presets, held_out=None) -> None:
             try:
                 r = evaluate(model, [motions[k]]).to_dict()
             except ValueError as e:  # e.g. a trial the model refuses to walk (its speed range)
-                print(f"| {preset} | {name} | {SUBJECT_16[name]} | evaluate refused: {e} |" + " |" * 13 + f" {t_id:.1f} |",
+                print(f"| {preset} | {name} | {SUBJECT_16[name]} | evaluate refused: {e} |" + " |" * 15 + f" {t_id:.1f} |",
                       flush=True)
                 continue
             rows.append((name, r))

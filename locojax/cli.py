@@ -317,6 +317,8 @@ _SYNTHESIS_ROWS = (
     ("lean_into_turns", "lean into turns", "deg", 1.0),
     ("foot_skate", "foot skate (project)", "%", 100.0),
     ("skate_gmd", "foot skate (GMD ratio)", "%", 100.0),
+    ("foot_skate_cleaned", "  after clean-up", "%", 100.0),
+    ("skate_gmd_cleaned", "  GMD after clean-up", "%", 100.0),
 )
 
 

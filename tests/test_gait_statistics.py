@@ -293,19 +293,28 @@ def test_recorded_turns_lean_inward(cmu_dir):
 
 def test_evaluate_reports_synthesis_beside_the_recording(cmu_dir):
     from locojax.locomotion import evaluate, load_pretrained, synthesize
-    from locojax.locomotion._evaluate import SYNTHESIS_GAIT_KEYS
+    from locojax.locomotion._evaluate import CLEANED_GAIT_KEYS, SYNTHESIS_GAIT_KEYS
     from locojax.locomotion._identify import trial_signals
 
     model = load_pretrained()
     trial = io.read_amc(cmu_dir / "16" / "16_17.amc", cmu_dir / "16" / "16.asf")
     res = evaluate(model, [trial])
     row = res.trials[0].synthesis
-    assert set(row) == {k + s for k in SYNTHESIS_GAIT_KEYS for s in ("", "_recorded")}
+    assert set(row) == {k + s for k in SYNTHESIS_GAIT_KEYS for s in ("", "_recorded")} | {
+        k + s for k in CLEANED_GAIT_KEYS for s in ("_cleaned", "_cleaned_recorded")
+    }
     rec = gait_statistics(trial)
-    art = gait_statistics(synthesize(model, trial_signals(trial, model.spec).main, cleanup=False))
+    main = trial_signals(trial, model.spec).main
+    art = gait_statistics(synthesize(model, main, cleanup=False))
     for k in SYNTHESIS_GAIT_KEYS:
         assert row[k + "_recorded"] == getattr(rec, k)
         assert row[k] == pytest.approx(getattr(art, k), rel=1e-6, abs=1e-9)
+    # after the clean-up: what `synthesize` gives by default
+    cleaned = gait_statistics(synthesize(model, main))
+    for k in CLEANED_GAIT_KEYS:
+        assert row[k + "_cleaned_recorded"] == getattr(rec, k)
+        assert row[k + "_cleaned"] == pytest.approx(getattr(cleaned, k), rel=1e-6, abs=1e-9)
+    assert row["foot_skate_cleaned"] < row["foot_skate"]
     assert res.synthesis == row  # one trial: the mean is that trial
     assert row["lean_into_turns_recorded"] > 0.5  # a 90-degree left turn, leaning in
 

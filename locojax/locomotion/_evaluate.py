@@ -12,6 +12,7 @@ from ..io import Motion
 from ._identify import FRAME_TIME_RTOL, check_layout, check_motion, trial_signals
 from ._model import LocomotionModel
 from ._preset import CHAIN_NAMES
+from ._footplant import clean_footplants
 from ._synthesis import drive, walk
 
 
@@ -24,12 +25,18 @@ def chain_vaf(y: np.ndarray, y_hat: np.ndarray) -> float:
 #: Gait figures `evaluate` reports for synthesis on each trial's main path (keys of
 #: `GaitStatistics`), each beside the recording's.
 SYNTHESIS_GAIT_KEYS = ("speed", "cadence", "stride_length", "bob", "sway", "lean_into_turns", "foot_skate", "skate_gmd")
+#: The foot-skate figures again after the foot-plant clean-up (what `synthesize` gives
+#: by default), keyed ``<key>_cleaned``.
+CLEANED_GAIT_KEYS = ("foot_skate", "skate_gmd")
 
 
-def synthesis_gait(synthesised: Motion, recorded: Motion) -> dict:
+def synthesis_gait(synthesised: Motion, recorded: Motion, cleaned: Motion | None = None) -> dict:
     """Gait figures of a synthesised walk beside the recording's, both measured with
     `gait_statistics` on all their frames: ``{key: value, key + "_recorded": value}``
-    for each of `SYNTHESIS_GAIT_KEYS` (``lean_into_turns`` is ``None`` without a turn)."""
+    for each of `SYNTHESIS_GAIT_KEYS` (``lean_into_turns`` is ``None`` without a turn);
+    with ``cleaned`` (the same walk after the foot-plant clean-up) also
+    ``key + "_cleaned"`` and its ``key + "_cleaned_recorded"`` (the recording's) for each
+    of `CLEANED_GAIT_KEYS`."""
     from ._metrics import gait_statistics
 
     mine, theirs = gait_statistics(synthesised).to_dict(), gait_statistics(recorded).to_dict()
@@ -37,6 +44,11 @@ def synthesis_gait(synthesised: Motion, recorded: Motion) -> dict:
     for key in SYNTHESIS_GAIT_KEYS:
         out[key] = mine[key]
         out[key + "_recorded"] = theirs[key]
+    if cleaned is not None:
+        after = gait_statistics(cleaned).to_dict()
+        for key in CLEANED_GAIT_KEYS:
+            out[key + "_cleaned"] = after[key]
+            out[key + "_cleaned_recorded"] = theirs[key]
     return out
 
 
@@ -105,7 +117,9 @@ def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: 
     ``synthesis`` (per trial, and averaged over trials in the top-level entry) is what
     the model does when it walks the trial's main path as an artificial path (the same
     walk as ``path_error``, at the trial's own speeds and without the foot-plant
-    clean-up, so its foot skate is the model's own), measured with `gait_statistics` beside the recording
+    clean-up, so its foot skate is the model's own; ``foot_skate_cleaned`` and
+    ``skate_gmd_cleaned`` are the same walk after the clean-up, as `synthesize` gives it
+    by default), measured with `gait_statistics` beside the recording
     measured the same way (``*_recorded``; all frames of both): ``speed`` (m/s, median
     of the 1 s low-passed root path), ``cadence`` (steps/min, dominant 0.4-1.6 Hz
     frequency of the toes' separation along the walking direction, times 120),
@@ -157,7 +171,7 @@ def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: 
                 foot_skate=float(foot_skate(synth.select_frames(slice(n_fit, None)))),
                 foot_skate_recorded=float(foot_skate(motion.select_frames(slice(n_fit, None)))),
                 path_error=float(path_error(art.root_positions * art.skeleton.metres_per_unit, t.main)),
-                synthesis=synthesis_gait(art, motion),
+                synthesis=synthesis_gait(art, motion, clean_footplants(art, model.spec)),
             )
         )
     return EvaluationResult(
