@@ -170,12 +170,13 @@ class Footplants(NamedTuple):
     ``rotations`` and ``translations`` are the cleaned motion (same shapes as the input);
     ``contacts`` is ``(time, legs, 2)`` bool, the final ankle and toe contacts of each leg;
     ``root_offset`` is ``(time, 3)``, what was added to the root position (file units).
+    NumPy arrays for NumPy input, JAX arrays otherwise.
     """
 
-    rotations: jax.Array
-    translations: jax.Array
-    contacts: jax.Array
-    root_offset: jax.Array
+    rotations: jax.Array | np.ndarray
+    translations: jax.Array | np.ndarray
+    contacts: jax.Array | np.ndarray
+    root_offset: jax.Array | np.ndarray
 
 
 # --------------------------------------------------------------------------- two namespaces
