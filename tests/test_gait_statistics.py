@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from locojax import io
-from locojax.locomotion import GaitStatistics, cadence_over_time, foot_skate, gait_statistics
+from locojax.locomotion import GaitStatistics, cadence_over_time, foot_skate, gait_statistics, straight_tilt
 
 FPS = 120.0
 NAMES = ("root", "ltoes", "rtoes", "lowerneck")
@@ -97,6 +97,35 @@ def test_straight_stick_walk_known_figures(f_stride):
     assert g.sway == pytest.approx(0.015 / math.sqrt(2), rel=1e-3)
     assert g.lean_left_turns is None and g.lean_right_turns is None and g.lean_into_turns is None
     assert g.seconds == pytest.approx(20.0) and g.frames == 2400
+
+
+@pytest.mark.parametrize("tilt_deg", [-1.5, 0.0, 0.7])
+@pytest.mark.parametrize("heading_deg", [0.0, 90.0, -135.0])
+def test_straight_tilt_of_a_tilted_stick(tilt_deg, heading_deg):
+    # The neck held tilt_deg toward the walker's left (+x when walking along +z) over a
+    # straight walk in any direction: the walk rotated about y by heading_deg.
+    pos, line = _straight_walk()
+    a = np.radians(tilt_deg)
+    pos[:, 3] = pos[:, 0] + [NECK_HEIGHT * np.sin(a), NECK_HEIGHT * np.cos(a), 0.0]
+    c, s = np.cos(np.radians(heading_deg)), np.sin(np.radians(heading_deg))
+    Ry = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # heading_deg to the left
+    pos, line = pos @ Ry.T, line @ Ry.T
+    assert straight_tilt(_stick(pos), line) == pytest.approx(tilt_deg, abs=1e-9)
+    # from the root's own 1 s box average: the sway barely turns the path
+    assert straight_tilt(_stick(pos)) == pytest.approx(tilt_deg, abs=0.02)
+
+
+def test_straight_tilt_skips_turns():
+    # a walk that only turns (0.6 rad/s) has no straight frames; its lean is the turn's
+    pos, main = _circle_walk(lean_deg=3.0)
+    assert straight_tilt(_stick(pos), main) is None
+    # a straight lead-in tilted 1 degree left, then the circle: only the lead-in counts
+    lead, line = _straight_walk(seconds=5.0)
+    lead[:, 3] = lead[:, 0] + [NECK_HEIGHT * np.sin(np.radians(1.0)), NECK_HEIGHT * np.cos(np.radians(1.0)), 0.0]
+    circle = pos + lead[-1:, :1] - pos[:1, :1] + [0.0, 0.0, 1.2 / FPS]
+    walk = np.concatenate([lead, circle])
+    path = np.concatenate([line, main + line[-1:] - main[:1] + [0.0, 0.0, 1.2 / FPS]])
+    assert straight_tilt(_stick(walk), path) == pytest.approx(1.0, abs=0.05)
 
 
 @pytest.mark.parametrize(("f_stride", "inside"), [(0.3, False), (2.0, False), (0.45, True), (1.5, True)])

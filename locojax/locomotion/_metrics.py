@@ -203,6 +203,8 @@ NECK_NAMES = ("lowerneck", "Neck", "neck", "Neck1")
 STRIDE_BAND_HZ = (0.4, 1.6)
 #: Turn rate (rad/s) above which a frame counts as turning for the lean into turns.
 TURN_RATE = 0.3
+#: Turn rate (rad/s) below which a frame counts as walking straight (`straight_tilt`).
+STRAIGHT_RATE = 0.1
 #: GMD skating ratio thresholds: toe height (m) and horizontal toe speed (m/s).
 GMD_HEIGHT = 0.05
 GMD_SPEED = 0.5
@@ -323,13 +325,23 @@ def _stride_frequency(lead: np.ndarray, fps: float) -> float:
     return _stride_peak(lead, fps)[0]
 
 
-def _lean(pos, neck, direction, fps):
-    """Lean (deg) toward the turn centre over left-, right- and all turning frames."""
+def _turn_rate(direction, fps):
+    """Turn rate (rad/s, > 0 left) of the heading ``atan2(d_x, d_z)`` of unit directions."""
+    return np.gradient(np.unwrap(np.arctan2(direction[:, 0], direction[:, 1]))) * fps
+
+
+def _tilt_tan(pos, neck, direction):
+    """Per frame, the tangent of the lateral tilt of root -> lower neck toward the left."""
     root = pos[:, 0]
-    rate = np.gradient(np.unwrap(np.arctan2(direction[:, 0], direction[:, 1]))) * fps  # rad/s, > 0 left
     toward_left = np.stack([direction[:, 1], -direction[:, 0]], 1)  # horizontal, toward a left turn's centre
     up = pos[:, neck, [0, 2]] - root[:, [0, 2]]
-    tilt = np.sum(up * toward_left, axis=1) / (pos[:, neck, 1] - root[:, 1])  # tan of the lateral tilt
+    return np.sum(up * toward_left, axis=1) / (pos[:, neck, 1] - root[:, 1])
+
+
+def _lean(pos, neck, direction, fps):
+    """Lean (deg) toward the turn centre over left-, right- and all turning frames."""
+    rate = _turn_rate(direction, fps)
+    tilt = _tilt_tan(pos, neck, direction)
 
     def mean_lean(mask, sign):
         if mask.sum() <= _MIN_TURN_FRAMES:
@@ -339,6 +351,33 @@ def _lean(pos, neck, direction, fps):
     left, right = rate > TURN_RATE, rate < -TURN_RATE
     ones = np.ones_like(rate)
     return mean_lean(left, ones), mean_lean(right, -ones), mean_lean(left | right, np.sign(rate))
+
+
+def straight_tilt(motion, main_path: Float[np.ndarray, "time 3"] | None = None) -> float | None:
+    """Mean lateral tilt (deg, positive toward the walker's left) of a walk's straight frames.
+
+    The lean of `gait_statistics` measured where the walk does not turn: the tangent of
+    the tilt of root -> lower neck toward the left, ``(neck - root)_xz . c_t /
+    (neck - root)_y``, averaged over the frames whose main path turns slower than
+    ``STRAIGHT_RATE``, and ``atan`` of that mean. The main path is ``main_path`` if
+    given, else the 1 s box average of the root, as in `gait_statistics`. ``None`` when
+    10 or fewer frames are straight. ValueError when the skeleton has no lower neck (one
+    of `NECK_NAMES`).
+    """
+    pos = _positions_m(motion)
+    n = pos.shape[0]
+    if n < 8:
+        raise ValueError(f"straight_tilt: motion has {n} frames; it needs at least 8")
+    names = tuple(motion.skeleton.names)
+    neck = next((names.index(k) for k in NECK_NAMES if k in names), None)
+    if neck is None:
+        raise ValueError(f"straight_tilt: the skeleton has no lower neck (looked for {NECK_NAMES})")
+    fps = 1.0 / float(motion.frame_time)
+    _, direction, _ = _walk_frame(pos[:, 0, [0, 2]], _check_main_path(main_path, n), fps)
+    straight = np.abs(_turn_rate(direction, fps)) < STRAIGHT_RATE
+    if straight.sum() <= _MIN_TURN_FRAMES:
+        return None
+    return float(np.degrees(np.arctan(np.mean(_tilt_tan(pos, neck, direction)[straight]))))
 
 
 def _positions_m(motion) -> np.ndarray:
