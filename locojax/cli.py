@@ -450,13 +450,21 @@ def cli():
 @click.option("--max-order", type=click.IntRange(min=1), default=None, metavar="N",
               help="Cap the order of every model (PS, S1..S5) at N, for few or short "
                    "trials (default: the preset's orders; horizons are lowered to fit the data anyway).")
+@click.option("--upright/--keep-posture", default=False, show_default=True,
+              help="Remove the walker's lateral tilt when walking straight (one constant on the "
+                   "trunk's first joint; the dynamics are untouched), so the model leans alike into "
+                   "left and right turns. Default: keep the subject's own posture.")
 @click.option("--out", "out", required=True, metavar="MODEL", help="Where to save the identified model.")
-def identify(files, asf, preset, refine, fps, max_order, out):
+def identify(files, asf, preset, refine, fps, max_order, upright, out):
     """Identify a locomotion model from walking trials FILE... (BVH or AMC).
 
     Every trial must have the same skeleton layout (joint names and hierarchy); bone
     lengths may differ. Identification uses all trials at once (multi-experiment
     PO-MOESP) and enforces stability of the chain models.
+
+    With --upright the walker's straight-walk lateral tilt is removed after
+    identification (the shipped model is made so); by default the model keeps the
+    subject's posture, tilt included.
 
     Example: locojax identify 07_01.amc 07_02.amc --asf 07.asf --out walk.model
     """
@@ -472,14 +480,19 @@ def identify(files, asf, preset, refine, fps, max_order, out):
     progress = _Progress("identify")
     start = time.perf_counter()
     try:
-        model = identify_locomotion(motions, preset=chosen if max_order is not None else preset, progress=progress, **kwargs)
+        model = identify_locomotion(
+            motions, preset=chosen if max_order is not None else preset, upright=upright, progress=progress, **kwargs
+        )
     finally:
         progress.close()
     seconds = time.perf_counter() - start
     with atomic_path(out) as tmp:
         model.save(tmp)
     frames = sum(int(m.n_frames) for m in motions)
-    click.echo(f"identified a '{preset}' model from {len(motions)} trials ({frames} frames) in {seconds:.1f} s; wrote {out}")
+    extra = ""
+    if model.upright is not None:
+        extra = f" (upright: removed a straight-walk tilt of {model.upright.tilt:+.2f} deg)"
+    click.echo(f"identified a '{preset}' model from {len(motions)} trials ({frames} frames) in {seconds:.1f} s{extra}; wrote {out}")
 
 
 @cli.command()

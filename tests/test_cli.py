@@ -1,5 +1,6 @@
 """The command line: help, one-line errors, exit codes, no partial outputs."""
 
+import dataclasses
 import types
 
 import numpy as np
@@ -22,7 +23,7 @@ def _run(args, env=None):
     "cmd, options",
     [
         ([], ["identify", "synthesize", "evaluate", "demo"]),
-        (["identify"], ["--asf", "--preset", "--refine", "--out"]),
+        (["identify"], ["--asf", "--preset", "--refine", "--upright", "--keep-posture", "--out"]),
         (["synthesize"], ["--model", "--path", "--speed", "--fps", "--out", "--gif"]),
         (["evaluate"], ["--model", "--asf", "--json"]),
         (["demo"], ["--data", "--out-dir"]),
@@ -62,6 +63,27 @@ def test_bad_input_gives_one_line(tmp_path, monkeypatch, args, words):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.c3d"]  # nothing written
 
 
+
+
+@pytest.mark.parametrize("flag, upright", [([], False), (["--upright"], True), (["--keep-posture"], False)])
+def test_identify_passes_upright(tmp_path, monkeypatch, cmu_dir, flag, upright):
+    # identification itself is tested in test_locomotion.py; here, what the flag passes on
+    seen = {}
+    record = loco.Upright(joint="lowerback", axis=2, degrees=-0.5, tilt=-0.5)
+    stand_in = dataclasses.replace(loco.load_pretrained(), upright=None)
+
+    def identify(motions, **kwargs):
+        seen.update(kwargs)
+        return dataclasses.replace(stand_in, upright=record if kwargs.get("upright") else None)
+
+    monkeypatch.setattr(loco, "identify_locomotion", identify)
+    d = cmu_dir / "07"
+    out = tmp_path / "m.model"
+    result = _run(["identify", str(d / "07_01.amc"), "--asf", str(d / "07.asf"), *flag, "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert seen["upright"] is upright
+    assert ("removed a straight-walk tilt of -0.50 deg" in result.stdout) is upright
+    assert loco.LocomotionModel.load(out).upright == (record if upright else None)
 
 
 @pytest.fixture

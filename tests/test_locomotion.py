@@ -6,12 +6,18 @@ by hand and by ``pybvh`` for the written file, ``distances_to_path`` geometry fo
 path, and a mean-predictor baseline computed here with numpy for the VAF.
 
 Cost: the pretrained model is used wherever identification is not under test; one
-session-scoped identification (heading preset, 3 subject-07 trials) serves the rest.
+session-scoped identification (heading preset, 3 subject-07 trials) serves the rest, and
+one more on the same trials with ``upright=True``. The straight-walk tilt is checked on
+joint positions computed from the written BVH by ../shared/tools/walkcheck.py (its own
+reader and forward kinematics).
 """
 
+import dataclasses
+import importlib.util
 import json
 import math
 import os
+import pathlib
 
 import jax
 import jax.numpy as jnp
@@ -370,6 +376,131 @@ def test_evaluate_held_out(identified, amc07):
     for k, name in enumerate(CHAIN_NAMES):
         assert res.chains[name] > base[k], (name, res.chains[name], base[k])
     assert res.mean_vaf > np.mean(base) + 3.0
+
+
+@pytest.fixture(scope="module")
+def identified_upright(amc07):
+    """The same identification as ``identified``, with the straight-walk tilt removed."""
+    return loco.identify_locomotion([amc07[t] for t in TRAIN], preset="heading", upright=True)
+
+
+@pytest.fixture(scope="module")
+def walkcheck(cmu_dir):
+    path = pathlib.Path(os.environ.get("LOCOJAX_WALKCHECK", cmu_dir.parent.parent / "tools" / "walkcheck.py"))
+    if not path.is_file():
+        msg = f"reference checker {path} not found: set LOCOJAX_WALKCHECK"
+        if os.environ.get("CI") == "true":
+            pytest.fail(msg + " (CI=true: it must be present)")
+        pytest.skip(msg)
+    spec = importlib.util.spec_from_file_location("walkcheck", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _bvh_straight_tilt(walkcheck, tmp_path, motion):
+    """Mean lateral tilt (deg, + left) of root -> lower neck of a walk along +z, from the
+    joint positions walkcheck computes from the written BVH (atan of the mean tangent,
+    the lean's definition)."""
+    f = tmp_path / "straight.bvh"
+    write_bvh(f, motion, precision=9)
+    joints, data, _ = walkcheck.read_bvh(str(f))
+    pos = walkcheck.bvh_positions(joints, data)
+    names = [j["name"] for j in joints]
+    up = pos[:, names.index("lowerneck")] - pos[:, 0]
+    return math.degrees(math.atan(np.mean(up[:, 0] / up[:, 1])))  # heading +z: the left is +x
+
+
+def test_upright_identification_walks_straight_upright(tmp_path, identified, identified_upright, walkcheck):
+    m0, m1 = identified, identified_upright
+    v = float(m0.walking_speed)
+    line = loco.path_from_spec(f"line {10 * v}", speed=v, fps=m0.fps, height=float(m0.pelvis_height))
+    assert np.allclose(np.diff(line[:, [0, 1]], axis=0), 0.0)  # straight along +z
+    before = _bvh_straight_tilt(walkcheck, tmp_path, loco.synthesize(m0, line))
+    after = _bvh_straight_tilt(walkcheck, tmp_path, loco.synthesize(m1, line))
+    bare = _bvh_straight_tilt(walkcheck, tmp_path, loco.synthesize(m1, line, cleanup=False))
+    # subject 07 walks tilted (4.72 deg to the left, measured); upright, the walk stands
+    # within 0.01 deg of vertical without the foot-plant clean-up (make_upright's
+    # tolerance is 0.001 deg; the BVH's 9 decimals add nothing visible), and within
+    # 0.05 deg with it (the clean-up moves the root slightly; measured 0.0003 deg both ways)
+    assert abs(before) > 2.0
+    assert abs(bare) < 0.01, bare
+    assert abs(after) < 0.05, after
+    assert m0.upright is None
+    u = m1.upright
+    assert u.joint == "lowerback" and u.axis == 2  # the ASF lowerback's z axis tilts sideways
+    assert u.tilt == pytest.approx(loco.model_straight_tilt(m0), abs=1e-12)
+    assert u.tilt == pytest.approx(before, abs=0.1)  # clean-up on and off, BVH and library FK
+    # the turn is about the tilt's size: the tilt follows lowerback z at about -1 deg per deg
+    assert 0.5 < u.degrees / u.tilt < 1.5
+
+
+def test_upright_changes_one_constant_only(identified, identified_upright):
+    m0, m1 = identified, identified_upright
+    # every array of the model is as identified, but one entry of the trunk's output mean
+    leaves0, leaves1 = jax.tree_util.tree_leaves(m0), jax.tree_util.tree_leaves(m1)
+    assert len(leaves0) == len(leaves1)
+    changed = [k for k, (a, b) in enumerate(zip(leaves0, leaves1)) if not np.array_equal(np.asarray(a), np.asarray(b))]
+    assert len(changed) == 1
+    d = np.asarray(m1.chains[2].y_mean) - np.asarray(m0.chains[2].y_mean)
+    assert np.count_nonzero(d) == 1 and d[2] == pytest.approx(math.radians(m1.upright.degrees), rel=1e-12)
+    # so synthesis differs in the lowerback's rotation alone: every other joint's local
+    # rotation and the root path are bit for bit the same
+    path = loco.path_from_spec(PATH_SPEC, speed=float(m0.walking_speed), fps=m0.fps, height=float(m0.pelvis_height))
+    w0, w1 = (loco.synthesize(m, path, cleanup=False) for m in (m0, m1))
+    lb = w0.skeleton.index("lowerback")
+    others = [j for j in range(len(w0.skeleton.names)) if j != lb]
+    np.testing.assert_array_equal(w0.translations, w1.translations)
+    np.testing.assert_array_equal(w0.rotations[:, others], w1.rotations[:, others])
+    # the lowerback's rotation differs by about the same angle in every frame
+    rel = np.einsum("tji,tjk->tik", w0.rotations[:, lb], w1.rotations[:, lb])
+    angle = np.degrees(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    assert np.all(np.abs(angle - abs(m1.upright.degrees)) < 0.05 * abs(m1.upright.degrees))
+
+
+def test_upright_keeps_the_held_out_vaf(identified, identified_upright, amc07):
+    # A constant on one output channel leaves the variance of its error as it was; the
+    # VAF moves only through the initial states fitted to the first 0.5 s (which take up
+    # part of the offset and let it decay over the trial). Tolerance: 0.5 points on the
+    # trunk and 0.2 on the mean (the subject-16 folds moved by at most 0.1).
+    held = amc07[HELD_OUT]
+    r0, r1 = (loco.evaluate(m, [held]) for m in (identified, identified_upright))
+    assert r1.chains["S3"] == pytest.approx(r0.chains["S3"], abs=0.5)
+    for k in ("S1", "S2"):  # the legs do not see the trunk at all
+        assert r1.chains[k] == pytest.approx(r0.chains[k], abs=1e-9)
+    assert r1.mean_vaf == pytest.approx(r0.mean_vaf, abs=0.2)
+
+
+def test_upright_model_round_trips_and_old_files_load(tmp_path, identified_upright):
+    m = identified_upright
+    f = tmp_path / "m.model"
+    m.save(f)
+    again = loco.LocomotionModel.load(f)
+    assert again.upright == m.upright
+    for a, b in zip(jax.tree_util.tree_leaves(again), jax.tree_util.tree_leaves(m)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # a file from before the record existed (no "upright" in the header) loads as it
+    # was saved, with upright None; a model without the record writes no key
+    magic, header, data = f.read_bytes().split(b"\n", 2)
+    h = json.loads(header)
+    assert h["upright"] == dataclasses.asdict(m.upright)
+    del h["upright"]
+    old = tmp_path / "old.model"
+    old.write_bytes(magic + b"\n" + json.dumps(h).encode() + b"\n" + data)
+    loaded = loco.LocomotionModel.load(old)
+    assert loaded.upright is None
+    np.testing.assert_array_equal(np.asarray(loaded.chains[2].y_mean), np.asarray(m.chains[2].y_mean))
+    plain = tmp_path / "plain.model"
+    dataclasses.replace(m, upright=None).save(plain)
+    assert "upright" not in json.loads(plain.read_bytes().split(b"\n", 2)[1])
+
+
+def test_make_upright_twice_changes_nothing_more(identified_upright):
+    m = identified_upright
+    again = loco.make_upright(m)
+    assert again.upright.tilt == m.upright.tilt and again.upright.axis == m.upright.axis
+    assert again.upright.degrees == pytest.approx(m.upright.degrees, abs=2e-3)
+    assert abs(loco.model_straight_tilt(again)) < 1e-3
 
 
 def test_identified_model_synthesises_along_a_path(identified):

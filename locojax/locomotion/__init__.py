@@ -16,6 +16,7 @@ from ._metrics import foot_contacts as foot_contacts
 from ._metrics import foot_skate as foot_skate
 from ._metrics import gait_statistics as gait_statistics
 from ._metrics import path_error as path_error
+from ._metrics import straight_tilt as straight_tilt
 from ._limits import MAX_SYNTHESIS_FRAMES as MAX_SYNTHESIS_FRAMES
 from ._limits import check_synthesis_size as check_synthesis_size
 from ._paths import DEFAULT_CUTOFF_HZ as DEFAULT_CUTOFF_HZ
@@ -50,6 +51,9 @@ from ._features import path_features as path_features
 from ._features import ps_input as ps_input
 from ._features import ps_target as ps_target
 from ._model import LocomotionModel as LocomotionModel
+from ._model import Upright as Upright
+from ._upright import make_upright as make_upright
+from ._upright import model_straight_tilt as model_straight_tilt
 from ._block import Block as Block
 from ._paths import gait_phase as gait_phase
 from ._paths import phase_features as phase_features

@@ -28,6 +28,7 @@ from ._model import LocomotionModel
 from ._gait import fit_gait, legs_phase, path_speed_turn
 from ._paths import heading_from_path, split_path
 from ._preset import CHAIN_NAMES, DEFAULT_PRESET, PRESETS, Preset
+from ._upright import make_upright
 
 # BVH files print the frame time with ~7 digits (0.0083333 for 120 Hz): frame times that
 # agree to 1e-4 are the same rate.
@@ -163,6 +164,7 @@ def identify_locomotion(
     preset: str | Preset = DEFAULT_PRESET,
     spec=None,
     refine: bool = False,
+    upright: bool = False,
     progress: Callable[[str], None] | None = None,
 ) -> LocomotionModel:
     """Identify a :class:`LocomotionModel` from several walking trials at once.
@@ -174,6 +176,12 @@ def identify_locomotion(
         spec: the chain spec; detected from the skeleton by default.
         refine: after PO-MOESP, refine each chain by output-error minimisation on the
             training trials (``locojax.refine``), keeping the stability bound.
+        upright: after identification, remove the walker's straight-walk lateral tilt
+            (`make_upright`: one constant on the trunk's first joint, set so that the
+            model walks a straight line upright; the dynamics are untouched), so that
+            the model leans into left and right turns alike. Off by default: the model
+            keeps the posture of the walker it was identified on. The shipped model is
+            identified with it, as a generic walker. Recorded in ``model.upright``.
         progress: called with a short message before each stage (the CLI shows it).
     """
     if isinstance(preset, str):
@@ -226,7 +234,7 @@ def identify_locomotion(
     blocks = [b for b, _, _ in legs_trunk + arms]
 
     speeds = [t.speed.mean() for t in trials]
-    return LocomotionModel(
+    model = LocomotionModel(
         ps=ps,
         chains=tuple(blocks),
         gait=gait,
@@ -237,6 +245,10 @@ def identify_locomotion(
         preset=preset,
         frame_time=motions[0].frame_time,
     )
+    if upright:
+        say("upright (removing the straight-walk lateral tilt)")
+        model = make_upright(model)
+    return model
 
 
 #: Below these spreads over the training trials the speed and turning inputs carry no

@@ -44,6 +44,7 @@ estimated for the first training trial; the gait generator starts from that tria
 first stride phase, so synthesis starts from one consistent, recorded gait phase.
 """
 
+import dataclasses
 import hashlib
 import io
 import json
@@ -64,10 +65,40 @@ from ._preset import CHAIN_NAMES, Preset
 
 #: Model file format. 2: magic line, JSON header, equinox leaves (the gait generator's
 #: layout). 3: the header also holds ``data_sha256``, the SHA-256 of every byte after the
-#: header line, checked on load; format 2 files carry none and load unchecked.
+#: header line, checked on load; format 2 files carry none and load unchecked. The header
+#: may also hold ``upright`` (`Upright` as a JSON object), written for models whose
+#: straight-walk tilt was removed; files without it load with ``upright=None``, and
+#: readers that do not know the key still load the model as saved.
 FORMAT_VERSION = 3
 _OLDEST_VERSION = 2  # the oldest format this locojax reads
 _MAGIC = b"LOCOJAX-LOCOMOTION-MODEL\n"
+
+
+@dataclasses.dataclass(frozen=True)
+class Upright:
+    """How `make_upright` removed a model's straight-walk lateral tilt.
+
+    Attributes:
+        joint: the trunk's first joint (``lowerback`` on the CMU skeletons), whose mean
+            exp-map was changed.
+        axis: the exp-map component changed (0, 1, 2: the joint's x, y, z axis), the one
+            that tilts the walker sideways most (z on the CMU skeletons).
+        degrees: how far that component was turned, in degrees.
+        tilt: the straight-walk tilt removed (deg, positive toward the walker's left), the
+            model's before the change (`straight_tilt` on a straight line).
+    """
+
+    joint: str
+    axis: int
+    degrees: float
+    tilt: float
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Upright":
+        return cls(joint=str(d["joint"]), axis=int(d["axis"]), degrees=float(d["degrees"]), tilt=float(d["tilt"]))
 
 
 class LocomotionModel(eqx.Module):
@@ -83,6 +114,9 @@ class LocomotionModel(eqx.Module):
         spec: the chain spec (which joints make which chain).
         preset: the identification settings.
         frame_time: seconds per frame of the training data (the models' time step).
+        upright: ``None`` when the model keeps the training walker's posture; an
+            `Upright` when identification (``upright=True``) or `make_upright` removed its
+            straight-walk lateral tilt (a constant on the trunk's first joint).
     """
 
     ps: Block
@@ -94,6 +128,7 @@ class LocomotionModel(eqx.Module):
     spec: "_chains.ChainSpec" = eqx.field(static=True)
     preset: Preset = eqx.field(static=True)
     frame_time: float = eqx.field(static=True)
+    upright: Upright | None = eqx.field(static=True, default=None)
 
     @property
     def fps(self) -> float:
@@ -131,6 +166,8 @@ class LocomotionModel(eqx.Module):
             },
             "gait_harmonics": self.gait.harmonics,
         }
+        if self.upright is not None:
+            header["upright"] = self.upright.to_dict()
         arrays = (self.ps, self.chains, self.gait, self.pelvis_height, self.walking_speed)
         data = io.BytesIO()
         eqx.tree_serialise_leaves(data, arrays)
@@ -163,6 +200,10 @@ class LocomotionModel(eqx.Module):
                     f"supports ({FORMAT_VERSION}); upgrade locojax"
                 )
             shapes = header["shapes"]
+            try:
+                upright = None if header.get("upright") is None else Upright.from_dict(header["upright"])
+            except (ValueError, KeyError, TypeError) as e:
+                raise ValueError(f"{os.fspath(path)}: corrupt model header (upright: {e})") from None
 
             def zeros():
                 blocks = [zero_block(*shapes[k]) for k in ("PS",) + CHAIN_NAMES]
@@ -185,6 +226,7 @@ class LocomotionModel(eqx.Module):
             spec=_chains.ChainSpec.from_json(json.dumps(header["spec"])),
             preset=Preset.from_dict(header["preset"]),
             frame_time=float(header["frame_time"]),
+            upright=upright,
         )
 
 
