@@ -7,16 +7,18 @@ over frames turning slower than 0.1 rad/s ("straight"), over frames turning left
 right faster than 0.3 rad/s, and the lean into each turn with and without that
 straight-walk tilt taken off. Then the same for a model (``--model``, default the
 pretrained one) on a 1.2 m/s line and on the S-curve of ``benchmarks/gait.py``, as
-shipped and with its straight-walk tilt removed: the trunk's constant output (the mean
-exp-map of its first joint, lowerback) turned about the joint's z axis by the angle
-that makes the model's straight walk upright (the other joints and every dynamic
-response untouched). ``--save PATH`` writes that corrected model, for
+given and with its straight-walk tilt removed by `locojax.locomotion.make_upright` (what
+``identify_locomotion(upright=True)`` and ``locojax identify --upright`` do): the trunk's
+constant output (the mean exp-map of its first joint, lowerback) turned about the
+joint's z axis by the angle that makes the model's straight walk at its training speed
+upright (the other joints and every dynamic response untouched). Then the straight-walk
+tilt of both at 0.8-1.6 m/s. ``--save PATH`` writes the upright model, for
 ``python benchmarks/gait.py --model PATH``.
 
     python benchmarks/lean.py [--model PATH] [--data DIR] [--save PATH] [--loo 16_17 16_26 16_30] [--cores 0]
 
 ``--loo TRIAL ...`` holds each named subject-16 trial out in turn: identify on the other
-fourteen (default preset), correct the model's straight-walk tilt the same way, and
+fourteen (default preset, with and without ``upright=True``), and
 print, as identified and corrected, the held-out mean and trunk VAF (`evaluate`), the
 lean of the model walking the held-out trial's main path beside the recording's, and
 the S-curve's lean into each turn.
@@ -36,17 +38,14 @@ if len(CORES) == 1:
 import argparse
 import pathlib
 
-import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
 
 from locojax import io
 from locojax.datasets import cmu_data_dir
-from locojax.locomotion import LocomotionModel, load_pretrained, path_from_spec, synthesize
+from locojax.locomotion import LocomotionModel, load_pretrained, make_upright, model_straight_tilt, path_from_spec, synthesize
 from locojax.locomotion import _metrics
 
 S_CURVE = "line 2; arc 2 120; line 2; arc 2 -120; line 2"
-STRAIGHT_RATE = 0.1  # rad/s
 
 
 def tilts(motion):
@@ -56,21 +55,12 @@ def tilts(motion):
     fps = 1.0 / float(motion.frame_time)
     names = tuple(motion.skeleton.names)
     neck = next(names.index(k) for k in _metrics.NECK_NAMES if k in names)
-    root = pos[:, 0]
-    _, direction, _ = _metrics._walk_frame(root[:, [0, 2]], None, fps)
-    rate = np.gradient(np.unwrap(np.arctan2(direction[:, 0], direction[:, 1]))) * fps
-    toward_left = np.stack([direction[:, 1], -direction[:, 0]], 1)
-    up = pos[:, neck, [0, 2]] - root[:, [0, 2]]
-    tilt = np.degrees(np.arctan(np.sum(up * toward_left, axis=1) / (pos[:, neck, 1] - root[:, 1])))
-    masks = (np.abs(rate) < STRAIGHT_RATE, rate > _metrics.TURN_RATE, rate < -_metrics.TURN_RATE)
-    mean = [float(tilt[m].mean()) if m.sum() > 10 else float("nan") for m in masks]
+    _, direction, _ = _metrics._walk_frame(pos[:, 0, [0, 2]], None, fps)
+    rate = _metrics._turn_rate(direction, fps)
+    tilt = _metrics._tilt_tan(pos, neck, direction)
+    masks = (np.abs(rate) < _metrics.STRAIGHT_RATE, rate > _metrics.TURN_RATE, rate < -_metrics.TURN_RATE)
+    mean = [float(np.degrees(np.arctan(tilt[m].mean()))) if m.sum() > 10 else float("nan") for m in masks]
     return mean, int(masks[1].sum()), int(masks[2].sum())
-
-
-def upright(model, degrees):
-    """``model`` with the trunk's lowerback mean exp-map turned by ``degrees`` about its z axis."""
-    ym = model.chains[2].y_mean.at[2].add(jnp.radians(degrees))
-    return eqx.tree_at(lambda m: m.chains[2].y_mean, model, ym)
 
 
 def row(label, motion):
@@ -78,15 +68,6 @@ def row(label, motion):
     f = lambda v: "-" if np.isnan(v) else f"{v:+.2f}"
     print(f"| {label} | {f(s)} | {f(l)} ({nl}) | {f(r)} ({nr}) | {f(l)} / {f(-r)} | {f(l - s)} / {f(s - r)} |", flush=True)
     return s, l, r
-
-
-def correct(model):
-    """(the straight-walk tilt of ``model``'s 1.2 m/s line, the model with it removed)."""
-    fps, h = model.fps, float(model.pelvis_height)
-    line = path_from_spec("line 12", speed=1.2, fps=fps, height=h)
-    s0 = tilts(synthesize(model, line, cleanup=False))[0][0]
-    gain = tilts(synthesize(upright(model, 1.0), line, cleanup=False))[0][0] - s0
-    return s0, -s0 / gain, upright(model, -s0 / gain)
 
 
 def loo(data, held_out):
@@ -97,12 +78,14 @@ def loo(data, held_out):
     print("\n| held out | model | straight tilt deg | held-out mean VAF % | trunk VAF % | lean on its main path (recorded) | S-curve lean into L / R |")
     print("|---|---|---|---|---|---|---|")
     for held in held_out:
-        model = identify_locomotion([m for k, m in motions.items() if k != held])
-        s0, turn, fixed = correct(model)
+        train = [m for k, m in motions.items() if k != held]
+        model = identify_locomotion(train)
+        fixed = identify_locomotion(train, upright=True)
         line = path_from_spec("line 12", speed=1.2, fps=model.fps, height=float(model.pelvis_height))
-        s1 = tilts(synthesize(fixed, line, cleanup=False))[0][0]
+        s0, s1 = (tilts(synthesize(m, line, cleanup=False))[0][0] for m in (model, fixed))
         curve = path_from_spec(S_CURVE, speed=1.2, fps=model.fps, height=float(model.pelvis_height))
-        for label, m, s in (("as identified", model, s0), (f"lowerback {turn:+.2f} deg about z", fixed, s1)):
+        turn = f"upright=True: lowerback {fixed.upright.degrees:+.2f} deg about axis {fixed.upright.axis}"
+        for label, m, s in (("as identified", model, s0), (turn, fixed, s1)):
             r = evaluate(m, [motions[held]]).to_dict()
             syn = r["trials"][0]["synthesis"]
             (_, l, rr), _, _ = tilts(synthesize(m, curve))
@@ -115,7 +98,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", default=None, help="model file (default: the pretrained model)")
     ap.add_argument("--data", default=None, help="CMU data directory (default: ../shared/data/cmu)")
-    ap.add_argument("--save", default=None, help="write the tilt-corrected model here")
+    ap.add_argument("--save", default=None, help="write the upright model (make_upright) here")
     ap.add_argument("--cores", default="0", help="CPU ids to pin to, comma list, or 'all' (default 0)")
     ap.add_argument("--loo", nargs="+", default=None, metavar="TRIAL", help="held-out subject-16 trials")
     args = ap.parse_args(argv)
@@ -130,13 +113,16 @@ def main(argv=None):
     model = load_pretrained() if args.model is None else LocomotionModel.load(args.model)
     fps, h = model.fps, float(model.pelvis_height)
     line, curve = (path_from_spec(s, speed=1.2, fps=fps, height=h) for s in ("line 12", S_CURVE))
-    s0 = tilts(synthesize(model, line, cleanup=False))[0][0]
-    # the tilt responds to a turn of the lowerback about z by -1 deg per deg (measured once here)
-    gain = tilts(synthesize(upright(model, 1.0), line, cleanup=False))[0][0] - s0
-    fixed = upright(model, -s0 / gain)
-    for label, m in (("model", model), (f"model, lowerback turned {-s0 / gain:+.2f} deg about z", fixed)):
+    fixed = make_upright(model)
+    turned = f"model, make_upright (lowerback {fixed.upright.degrees:+.2f} deg about axis {fixed.upright.axis} in all)"
+    for label, m in (("model", model), (turned, fixed)):
         row(f"{label}: line 1.2 m/s", synthesize(m, line))
         row(f"{label}: S-curve 1.2 m/s", synthesize(m, curve))
+    speeds = (0.8, 1.0, 1.2, 1.4, 1.6)
+    print(f"\n| straight-walk tilt deg at (m/s) | {' | '.join(f'{v:g}' for v in speeds)} |")
+    print("|---|" + "---|" * len(speeds))
+    for label, m in (("model", model), ("model, make_upright", fixed)):
+        print(f"| {label} | " + " | ".join(f"{model_straight_tilt(m, v):+.2f}" for v in speeds) + " |", flush=True)
     if args.loo:
         loo(data, args.loo)
     if args.save:
