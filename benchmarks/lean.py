@@ -11,9 +11,11 @@ given and with its straight-walk tilt removed by `locojax.locomotion.make_uprigh
 ``identify_locomotion(upright=True)`` and ``locojax identify --upright`` do): the trunk's
 constant output (the mean exp-map of its first joint, lowerback) turned about the
 joint's z axis by the angle that makes the model's straight walk at its training speed
-upright (the other joints and every dynamic response untouched). Then the straight-walk
-tilt of both at 0.8-1.6 m/s. ``--save PATH`` writes the upright model, for
-``python benchmarks/gait.py --model PATH``.
+upright (the other joints and every dynamic response untouched); for a model that is
+upright already (``model.upright``, the shipped one) the pair is that model with its
+correction undone (as identified) and the model itself. Then, for both, the straight-walk
+tilt and the S-curve's lean into each turn at 0.8-1.6 m/s. ``--save PATH`` writes the
+upright model, for ``python benchmarks/gait.py --model PATH``.
 
     python benchmarks/lean.py [--model PATH] [--data DIR] [--save PATH] [--loo 16_17 16_26 16_30] [--cores 0]
 
@@ -36,6 +38,7 @@ if len(CORES) == 1:
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
 import argparse
+import dataclasses
 import pathlib
 
 import numpy as np
@@ -43,7 +46,7 @@ import numpy as np
 from locojax import io
 from locojax.datasets import cmu_data_dir
 from locojax.locomotion import LocomotionModel, load_pretrained, make_upright, model_straight_tilt, path_from_spec, synthesize
-from locojax.locomotion import _metrics
+from locojax.locomotion import _metrics, _upright, gait_statistics
 
 S_CURVE = "line 2; arc 2 120; line 2; arc 2 -120; line 2"
 
@@ -113,16 +116,29 @@ def main(argv=None):
     model = load_pretrained() if args.model is None else LocomotionModel.load(args.model)
     fps, h = model.fps, float(model.pelvis_height)
     line, curve = (path_from_spec(s, speed=1.2, fps=fps, height=h) for s in ("line 12", S_CURVE))
-    fixed = make_upright(model)
-    turned = f"model, make_upright (lowerback {fixed.upright.degrees:+.2f} deg about axis {fixed.upright.axis} in all)"
-    for label, m in (("model", model), (turned, fixed)):
+    if model.upright is None:
+        kept, fixed = model, make_upright(model)
+        labels = ("model", f"model, make_upright (lowerback {fixed.upright.degrees:+.2f} deg about axis {fixed.upright.axis})")
+    else:
+        # an upright model (the shipped one): its correction undone gives the model as identified
+        u = model.upright
+        kept = dataclasses.replace(_upright._turned(model, u.axis, -u.degrees), upright=None)
+        fixed = model
+        labels = ("model as identified (upright undone)", f"model, upright (lowerback {u.degrees:+.2f} deg about axis {u.axis})")
+    for label, m in zip(labels, (kept, fixed)):
         row(f"{label}: line 1.2 m/s", synthesize(m, line))
         row(f"{label}: S-curve 1.2 m/s", synthesize(m, curve))
     speeds = (0.8, 1.0, 1.2, 1.4, 1.6)
-    print(f"\n| straight-walk tilt deg at (m/s) | {' | '.join(f'{v:g}' for v in speeds)} |")
+    print(f"\n| at (m/s) | {' | '.join(f'{v:g}' for v in speeds)} |")
     print("|---|" + "---|" * len(speeds))
-    for label, m in (("model", model), ("model, make_upright", fixed)):
-        print(f"| {label} | " + " | ".join(f"{model_straight_tilt(m, v):+.2f}" for v in speeds) + " |", flush=True)
+    for label, m in zip(labels, (kept, fixed)):
+        print(f"| straight-walk tilt deg, {label} | " + " | ".join(f"{model_straight_tilt(m, v):+.2f}" for v in speeds) + " |", flush=True)
+    for label, m in zip(labels, (kept, fixed)):
+        leans = []
+        for v in speeds:
+            g = gait_statistics(synthesize(m, path_from_spec(S_CURVE, speed=v, fps=fps, height=h)))
+            leans.append(f"{g.lean_left_turns:.2f} / {g.lean_right_turns:.2f}")
+        print(f"| S-curve lean into L / R deg, {label} | " + " | ".join(leans) + " |", flush=True)
     if args.loo:
         loo(data, args.loo)
     if args.save:
