@@ -503,6 +503,26 @@ def test_make_upright_twice_changes_nothing_more(identified_upright):
     assert abs(loco.model_straight_tilt(again)) < 1e-3
 
 
+def test_pretrained_model_is_upright_and_leans_into_both_turns(tmp_path, pretrained, walkcheck):
+    # The shipped model is identified with upright=True (README, "Data"): it walks a
+    # straight line at its training speed upright, and the S-curve of benchmarks/gait.py
+    # at 1.2 m/s leans into both turns by 1-6 deg (measured 1.69 and 1.61 deg; 0.70 and
+    # 2.59 deg as identified without the option), read back from the BVH by walkcheck.
+    m = pretrained
+    assert m.upright is not None and m.upright.joint == "lowerback"
+    v = float(m.walking_speed)
+    line = loco.path_from_spec(f"line {10 * v}", speed=v, fps=m.fps, height=float(m.pelvis_height))
+    assert abs(_bvh_straight_tilt(walkcheck, tmp_path, loco.synthesize(m, line))) < 0.05
+    curve = loco.path_from_spec(
+        "line 2; arc 2 120; line 2; arc 2 -120; line 2", speed=1.2, fps=m.fps, height=float(m.pelvis_height)
+    )
+    f = tmp_path / "s_curve.bvh"
+    write_bvh(f, loco.synthesize(m, curve))
+    ref = walkcheck.measure(str(f))
+    assert 1.0 <= ref["lean_left_turns"] <= 6.0 and 1.0 <= ref["lean_right_turns"] <= 6.0, ref
+    assert abs(ref["lean_left_turns"] - ref["lean_right_turns"]) < 0.5, ref
+
+
 def test_identified_model_synthesises_along_a_path(identified):
     path = loco.path_from_spec(
         PATH_SPEC, speed=float(identified.walking_speed), fps=identified.fps, height=float(identified.pelvis_height)
