@@ -495,6 +495,27 @@ def test_upright_model_round_trips_and_old_files_load(tmp_path, identified_uprig
     assert "upright" not in json.loads(plain.read_bytes().split(b"\n", 2)[1])
 
 
+@pytest.mark.user_input
+def test_corrupt_upright_record_is_refused(tmp_path, identified_upright):
+    f = tmp_path / "m.model"
+    identified_upright.save(f)
+    magic, header, data = f.read_bytes().split(b"\n", 2)
+    h = json.loads(header)
+    h["upright"] = {"joint": "lowerback"}
+    f.write_bytes(magic + b"\n" + json.dumps(h).encode() + b"\n" + data)
+    with pytest.raises(ValueError, match=r"m\.model: corrupt model header \(upright"):
+        loco.LocomotionModel.load(f)
+
+
+@pytest.mark.user_input
+def test_make_upright_refuses_a_trunk_that_does_not_tilt(monkeypatch, pretrained):
+    from locojax.locomotion import _upright
+
+    monkeypatch.setattr(_upright, "model_straight_tilt", lambda model, speed=None: 0.5)  # no response
+    with pytest.raises(ValueError, match="make_upright: turning lowerback tilts the walker by at most 0 deg"):
+        loco.make_upright(dataclasses.replace(pretrained, upright=None))
+
+
 def test_make_upright_twice_changes_nothing_more(identified_upright):
     m = identified_upright
     again = loco.make_upright(m)
