@@ -25,8 +25,8 @@ STRAIGHT_SECONDS = 10.0
 #: The tilt left after `make_upright` is below this (deg): far below what a viewer sees,
 #: and far below the 1-6 degree leans into turns it is meant to balance.
 TOLERANCE_DEG = 1e-3
-#: Newton steps on the tilt (it is linear in the turn to ~1e-3 over a few degrees, so two
-#: or three steps reach TOLERANCE_DEG).
+#: Steps along the probed slope (the tilt is close to linear in the turn over a few
+#: degrees, so a few steps reach TOLERANCE_DEG).
 MAX_STEPS = 6
 #: Probe turn (deg) of each exp-map component, to find the axis that tilts sideways and
 #: the tilt's slope about it.
@@ -64,7 +64,7 @@ def make_upright(model: LocomotionModel) -> LocomotionModel:
     exp-map component of the trunk's first joint's mean output: the component that
     tilts the walker sideways most (probed by turning each by 1 degree; the joint's z
     axis on the CMU skeletons), by the angle that brings the tilt within
-    `TOLERANCE_DEG` of zero (Newton steps). Nothing else changes: the other joints and
+    `TOLERANCE_DEG` of zero (steps along the probed slope). Nothing else changes: the other joints and
     every dynamic response are as identified, so held-out VAF moves only through the
     initial-state fit (a constant offset on one channel leaves the variance of its error
     unchanged). The result records what was done in ``model.upright``; applied to an
