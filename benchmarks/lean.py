@@ -87,7 +87,8 @@ def loo(data, held_out):
         line = path_from_spec("line 12", speed=1.2, fps=model.fps, height=float(model.pelvis_height))
         s0, s1 = (tilts(synthesize(m, line, cleanup=False))[0][0] for m in (model, fixed))
         curve = path_from_spec(S_CURVE, speed=1.2, fps=model.fps, height=float(model.pelvis_height))
-        turn = f"upright=True: lowerback {fixed.upright.degrees:+.2f} deg about axis {fixed.upright.axis}"
+        u = fixed.upright
+        turn = f"upright=True: lowerback {u.degrees:+.2f} deg {u.degrees_per_speed:+.2f} deg per m/s about axis {u.axis}"
         for label, m, s in (("as identified", model, s0), (turn, fixed, s1)):
             r = evaluate(m, [motions[held]]).to_dict()
             syn = r["trials"][0]["synthesis"]
@@ -118,13 +119,15 @@ def main(argv=None):
     line, curve = (path_from_spec(s, speed=1.2, fps=fps, height=h) for s in ("line 12", S_CURVE))
     if model.upright is None:
         kept, fixed = model, make_upright(model)
-        labels = ("model", f"model, make_upright (lowerback {fixed.upright.degrees:+.2f} deg about axis {fixed.upright.axis})")
+        u = fixed.upright
+        labels = ("model", f"model, make_upright (lowerback {u.degrees:+.2f} deg {u.degrees_per_speed:+.2f} deg per m/s about axis {u.axis})")
     else:
         # an upright model (the shipped one): its correction undone gives the model as identified
         u = model.upright
-        kept = dataclasses.replace(_upright._turned(model, u.axis, -u.degrees), upright=None)
+        kept = dataclasses.replace(_upright._turned(model, u.axis, -u.degrees, -u.degrees_per_speed), upright=None)
         fixed = model
-        labels = ("model as identified (upright undone)", f"model, upright (lowerback {u.degrees:+.2f} deg about axis {u.axis})")
+        labels = ("model as identified (upright undone)",
+                  f"model, upright (lowerback {u.degrees:+.2f} deg {u.degrees_per_speed:+.2f} deg per m/s about axis {u.axis})")
     for label, m in zip(labels, (kept, fixed)):
         row(f"{label}: line 1.2 m/s", synthesize(m, line))
         row(f"{label}: S-curve 1.2 m/s", synthesize(m, curve))

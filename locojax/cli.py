@@ -453,9 +453,10 @@ def cli():
               help="Cap the order of every model (PS, S1..S5) at N, for few or short "
                    "trials (default: the preset's orders; horizons are lowered to fit the data anyway).")
 @click.option("--upright/--keep-posture", default=False, show_default=True,
-              help="Remove the walker's lateral tilt when walking straight (one constant on the "
-                   "trunk's first joint; the dynamics are untouched), so the model leans alike into "
-                   "left and right turns. Default: keep the subject's own posture.")
+              help="Remove the walker's lateral tilt when walking straight, at every speed (on the "
+                   "trunk's first joint: a constant and a static gain on the speed input; the other "
+                   "dynamics are untouched), so the model leans alike into left and right turns. "
+                   "Default: keep the subject's own posture.")
 @click.option("--out", "out", required=True, metavar="MODEL", help="Where to save the identified model.")
 def identify(files, asf, preset, refine, fps, max_order, upright, out):
     """Identify a locomotion model from walking trials FILE... (BVH or AMC).

@@ -526,22 +526,24 @@ def test_make_upright_twice_changes_nothing_more(identified_upright):
 
 def test_pretrained_model_is_upright_and_leans_into_both_turns(tmp_path, pretrained, walkcheck):
     # The shipped model is identified with upright=True (README, "Data"): it walks a
-    # straight line at its training speed upright, and the S-curve of benchmarks/gait.py
-    # at 1.2 m/s leans into both turns by 1-6 deg (measured 1.69 and 1.61 deg; 0.70 and
-    # 2.59 deg as identified without the option), read back from the BVH by walkcheck.
+    # straight line upright at slow, normal and fast speeds (as identified it tilted
+    # +0.14, -1.02, -2.23 deg at 0.8, 1.2, 1.6 m/s), and the S-curve of benchmarks/gait.py
+    # leans into both turns by 1-6 deg at each of them (measured 1.33 / 1.19, 1.74 / 1.55,
+    # 2.73 / 2.63 deg; 0.70 / 2.59 at 1.2 m/s as identified), read back from the BVH by
+    # walkcheck.
     m = pretrained
     assert m.upright is not None and m.upright.joint == "lowerback"
-    v = float(m.walking_speed)
-    line = loco.path_from_spec(f"line {10 * v}", speed=v, fps=m.fps, height=float(m.pelvis_height))
-    assert abs(_bvh_straight_tilt(walkcheck, tmp_path, loco.synthesize(m, line))) < 0.05
-    curve = loco.path_from_spec(
-        "line 2; arc 2 120; line 2; arc 2 -120; line 2", speed=1.2, fps=m.fps, height=float(m.pelvis_height)
-    )
-    f = tmp_path / "s_curve.bvh"
-    write_bvh(f, loco.synthesize(m, curve))
-    ref = walkcheck.measure(str(f))
-    assert 1.0 <= ref["lean_left_turns"] <= 6.0 and 1.0 <= ref["lean_right_turns"] <= 6.0, ref
-    assert abs(ref["lean_left_turns"] - ref["lean_right_turns"]) < 0.5, ref
+    assert m.upright.degrees_per_speed != 0.0  # the gait preset's trunk is driven by speed
+    h = float(m.pelvis_height)
+    for v in (0.8, 1.2, 1.6):
+        line = loco.path_from_spec(f"line {10 * v}", speed=v, fps=m.fps, height=h)
+        assert abs(_bvh_straight_tilt(walkcheck, tmp_path, loco.synthesize(m, line))) < 0.1, v
+        curve = loco.path_from_spec("line 2; arc 2 120; line 2; arc 2 -120; line 2", speed=v, fps=m.fps, height=h)
+        f = tmp_path / "s_curve.bvh"
+        write_bvh(f, loco.synthesize(m, curve))
+        ref = walkcheck.measure(str(f))
+        assert 1.0 <= ref["lean_left_turns"] <= 6.0 and 1.0 <= ref["lean_right_turns"] <= 6.0, (v, ref)
+        assert abs(ref["lean_left_turns"] - ref["lean_right_turns"]) < 0.5, (v, ref)
 
 
 def test_identified_model_synthesises_along_a_path(identified):

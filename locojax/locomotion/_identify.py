@@ -177,8 +177,9 @@ def identify_locomotion(
         refine: after PO-MOESP, refine each chain by output-error minimisation on the
             training trials (``locojax.refine``), keeping the stability bound.
         upright: after identification, remove the walker's straight-walk lateral tilt
-            (`make_upright`: one constant on the trunk's first joint, set so that the
-            model walks a straight line upright; the dynamics are untouched), so that
+            (`make_upright`: a constant on the trunk's first joint, and a static gain on
+            its speed input where it has one, set so that the model walks a straight
+            line upright at every speed; the other dynamics are untouched), so that
             the model leans into left and right turns alike. Off by default: the model
             keeps the posture of the walker it was identified on. The shipped model is
             identified with it, as a generic walker. Recorded in ``model.upright``.

@@ -83,22 +83,30 @@ class Upright:
             exp-map was changed.
         axis: the exp-map component changed (0, 1, 2: the joint's x, y, z axis), the one
             that tilts the walker sideways most (z on the CMU skeletons).
-        degrees: how far that component was turned, in degrees.
+        degrees: how far that component was turned at the walking speed ``speed``, in degrees.
         tilt: the straight-walk tilt removed (deg, positive toward the walker's left), the
-            model's before the change (`straight_tilt` on a straight line).
+            model's before the change (`straight_tilt` on a straight line at the
+            training speed).
+        degrees_per_speed: how much more it was turned per m/s above ``speed`` (a static
+            gain on the trunk's speed input; 0 where the trunk has none).
+        speed: the speed (m/s) at which the turn is ``degrees``: the trunk's mean training
+            speed.
     """
 
     joint: str
     axis: int
     degrees: float
     tilt: float
+    degrees_per_speed: float = 0.0
+    speed: float = 0.0
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> "Upright":
-        return cls(joint=str(d["joint"]), axis=int(d["axis"]), degrees=float(d["degrees"]), tilt=float(d["tilt"]))
+        return cls(joint=str(d["joint"]), axis=int(d["axis"]), degrees=float(d["degrees"]), tilt=float(d["tilt"]),
+                   degrees_per_speed=float(d.get("degrees_per_speed", 0.0)), speed=float(d.get("speed", 0.0)))
 
 
 class LocomotionModel(eqx.Module):

@@ -3,10 +3,11 @@
 A model reproduces the posture of the walker it was identified on, including a constant
 sideways tilt of the trunk when walking straight (CMU subject 16: about 1 degree to the
 right). The lean into a turn adds to that tilt, so such a model leans less into turns
-toward one side than toward the other. `make_upright` removes the tilt with one constant:
-it turns the mean exp-map of the trunk's first joint (``lowerback``) about the axis that
-tilts the walker sideways, by the angle that makes the model's straight walk upright.
-Every dynamic response, and every other joint's output, stays as identified.
+toward one side than toward the other. `make_upright` removes the tilt on one exp-map
+component of the trunk's first joint (``lowerback``), the one that tilts the walker
+sideways: a constant, and a static gain on the walking-speed input where the trunk has
+one, so that the model's straight walk is upright at every speed. Every other dynamic
+response, and every other joint's output, stays as identified.
 """
 
 import dataclasses
@@ -50,27 +51,65 @@ def model_straight_tilt(model: LocomotionModel, speed: float | None = None) -> f
     return tilt
 
 
-def _turned(model: LocomotionModel, axis: int, degrees: float) -> LocomotionModel:
-    """``model`` with exp-map component ``axis`` of the trunk's first joint shifted by ``degrees``."""
+def _speed_column(model: LocomotionModel) -> int | None:
+    """Column of the trunk block's input that is the walking speed (m/s), or None when
+    the trunk is not driven by it (presets without speed inputs)."""
+    p = model.preset
+    if not (p.speed_inputs and p.phase_inputs[2]):
+        return None
+    # the trunk's input: [PS output (3), if pelvis-driven; path features], and the path
+    # features are [z (2H), v z (2H), v, lateral acceleration] (`path_features`)
+    col = (3 if p.pelvis_inputs[2] else 0) + 4 * p.harmonics
+    if col >= model.chains[2].u_mean.shape[0]:
+        raise ValueError(f"make_upright: the trunk has {model.chains[2].u_mean.shape[0]} inputs, no speed column {col}")
+    return col
+
+
+def _turned(model: LocomotionModel, axis: int, degrees: float, per_speed: float = 0.0) -> LocomotionModel:
+    """``model`` with exp-map component ``axis`` of the trunk's first joint shifted by
+    ``degrees + per_speed (v - v_ref)`` (v the walking speed, v_ref the trunk's mean
+    training speed): a constant on the output mean, a static gain on the speed input."""
     trunk = model.chains[2]
-    return eqx.tree_at(lambda m: m.chains[2].y_mean, model, trunk.y_mean.at[axis].add(math.radians(degrees)))
+    out = eqx.tree_at(lambda m: m.chains[2].y_mean, model, trunk.y_mean.at[axis].add(math.radians(degrees)))
+    if per_speed:
+        col = _speed_column(model)
+        # y = y_mean + C x + D (u - u_mean) / u_scale: D[axis, col] u_scale[col] per m/s
+        D = trunk.model.D.at[axis, col].add(math.radians(per_speed) * trunk.u_scale[col])
+        out = eqx.tree_at(lambda m: m.chains[2].model.D, out, D)
+    return out
+
+
+def _probe_speeds(model: LocomotionModel) -> tuple[float, ...]:
+    """Speeds the tilt is measured at: the training speed alone when the trunk is not
+    driven by speed, else two speeds a tenth inside the identified range."""
+    if _speed_column(model) is None:
+        return (float(model.walking_speed),)
+    lo, hi = (float(v) for v in model.gait.speed_range)
+    return (lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
 
 
 def make_upright(model: LocomotionModel) -> LocomotionModel:
-    """``model`` with its straight-walk lateral tilt removed.
+    """``model`` with its straight-walk lateral tilt removed, at every walking speed.
 
     The tilt is `model_straight_tilt` (root -> lower neck, the lean of `gait_statistics`
-    measured on a straight line at the training speed). It is removed by shifting one
-    exp-map component of the trunk's first joint's mean output: the component that
-    tilts the walker sideways most (probed by turning each by 1 degree; the joint's z
-    axis on the CMU skeletons), by the angle that brings the tilt within
-    `TOLERANCE_DEG` of zero (steps along the probed slope). Nothing else changes: the other joints and
-    every dynamic response are as identified, so held-out VAF moves only through the
-    initial-state fit (a constant offset on one channel leaves the variance of its error
-    unchanged). The result records what was done in ``model.upright``; applied to an
-    upright model it adds the (tiny) remaining correction to the record.
+    measured on a straight line). It is removed on one exp-map component of the trunk's
+    first joint: the component that tilts the walker sideways most (probed by turning
+    each by 1 degree at the training speed; the joint's z axis on the CMU skeletons).
+    That component gets a constant, and, when the trunk is driven by the walking speed
+    (the ``gait`` preset), a static gain on that input too, because an identified model's
+    tilt can follow speed where the recordings' does not (the shipped model's went from
+    +0.1 deg at 0.8 m/s to -2.2 deg at 1.6 m/s; subject 16's own straight walks tilt
+    0.6-1.5 deg at every speed). Both are set, in steps along the probed slope, so that
+    the straight walk is within `TOLERANCE_DEG` of upright at two speeds a tenth inside
+    the identified range (the tilt is close to linear in speed, so the speeds between
+    are upright to about 0.01 deg). Nothing else changes: the other joints and the other
+    dynamic responses are as identified, so held-out VAF moves only through the
+    initial-state fit and that one channel's response to speed. The result records what
+    was done in ``model.upright``; applied to an upright model it adds the (tiny)
+    remaining correction to the record.
 
-    ValueError when no component of that joint tilts the walker sideways.
+    ValueError when no component of that joint tilts the walker sideways, or when the
+    tilt does not settle.
     """
     s0 = model_straight_tilt(model)
     before = model.upright
@@ -88,15 +127,22 @@ def make_upright(model: LocomotionModel) -> LocomotionModel:
             f"make_upright: turning {joint} tilts the walker by at most {abs(gain):.3g} deg per deg "
             f"(at least {MIN_GAIN:g} needed); this skeleton's trunk cannot be set upright this way"
         )
-    degrees, tilt = 0.0, s0
+    speeds = _probe_speeds(model)
+    col = _speed_column(model)
+    v_ref = float(model.chains[2].u_mean[col]) if col is not None else float(model.walking_speed)
+    degrees, per_speed = 0.0, 0.0
+    tilts = [model_straight_tilt(model, v) for v in speeds]
     for _ in range(MAX_STEPS):
-        if abs(tilt) < TOLERANCE_DEG:
+        if max(abs(t) for t in tilts) < TOLERANCE_DEG:
             break
-        degrees -= tilt / gain
-        tilt = model_straight_tilt(_turned(model, axis, degrees))
-    if abs(tilt) >= TOLERANCE_DEG:
+        # the tilt as a line in speed through the probes, removed at v_ref and in slope
+        slope = (tilts[-1] - tilts[0]) / (speeds[-1] - speeds[0]) if len(speeds) > 1 else 0.0
+        degrees -= (tilts[0] + slope * (v_ref - speeds[0])) / gain
+        per_speed -= slope / gain
+        tilts = [model_straight_tilt(_turned(model, axis, degrees, per_speed), v) for v in speeds]
+    if max(abs(t) for t in tilts) >= TOLERANCE_DEG:
         raise ValueError(
-            f"make_upright: the straight-walk tilt is still {tilt:.3g} deg after {MAX_STEPS} steps "
+            f"make_upright: the straight-walk tilt is still {max(tilts, key=abs):.3g} deg after {MAX_STEPS} steps "
             f"(from {s0:.3g} deg); the model's tilt does not respond steadily to {joint}"
         )
     record = Upright(
@@ -104,5 +150,7 @@ def make_upright(model: LocomotionModel) -> LocomotionModel:
         axis=axis,
         degrees=degrees + (0.0 if before is None else before.degrees),
         tilt=s0 if before is None else before.tilt,
+        degrees_per_speed=per_speed + (0.0 if before is None else before.degrees_per_speed),
+        speed=v_ref,
     )
-    return dataclasses.replace(_turned(model, axis, degrees), upright=record)
+    return dataclasses.replace(_turned(model, axis, degrees, per_speed), upright=record)
