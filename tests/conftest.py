@@ -1,3 +1,4 @@
+import importlib.util
 import os
 import pathlib
 
@@ -66,6 +67,22 @@ def cmu_dir() -> pathlib.Path:
             pytest.fail(msg + " (CI=true: the data must be present)")
         pytest.skip(msg)
     return path
+
+
+@pytest.fixture(scope="session")
+def walkcheck(cmu_dir):
+    """The independent gait checker ../shared/tools/walkcheck.py (numpy only, its own BVH
+    reader and forward kinematics), imported as a module."""
+    path = pathlib.Path(os.environ.get("LOCOJAX_WALKCHECK", cmu_dir.parent.parent / "tools" / "walkcheck.py"))
+    if not path.is_file():
+        msg = f"reference checker {path} not found: set LOCOJAX_WALKCHECK"
+        if os.environ.get("CI") == "true":
+            pytest.fail(msg + " (CI=true: it must be present)")
+        pytest.skip(msg)
+    spec = importlib.util.spec_from_file_location("walkcheck", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.fixture(autouse=True, scope="module")

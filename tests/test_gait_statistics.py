@@ -2,11 +2,8 @@
 against the independent numpy checker ../shared/tools/walkcheck.py (own BVH reader and
 forward kinematics)."""
 
-import importlib.util
 import json
 import math
-import os
-import pathlib
 
 import numpy as np
 import pytest
@@ -255,20 +252,6 @@ def test_no_neck_means_no_lean():
 
 
 # ------------------------------------------------------- recorded trials vs walkcheck
-
-
-@pytest.fixture(scope="module")
-def walkcheck(cmu_dir):
-    path = pathlib.Path(os.environ.get("LOCOJAX_WALKCHECK", cmu_dir.parent.parent / "tools" / "walkcheck.py"))
-    if not path.is_file():
-        msg = f"reference checker {path} not found: set LOCOJAX_WALKCHECK"
-        if os.environ.get("CI") == "true":
-            pytest.fail(msg + " (CI=true: it must be present)")
-        pytest.skip(msg)
-    spec = importlib.util.spec_from_file_location("walkcheck", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 _KEYS = ("frames", "speed", "cadence", "stride_length", "bob", "sway", "skate_strict", "skate_gmd")

@@ -13,11 +13,9 @@ reader and forward kinematics).
 """
 
 import dataclasses
-import importlib.util
 import json
 import math
 import os
-import pathlib
 
 import jax
 import jax.numpy as jnp
@@ -382,20 +380,6 @@ def test_evaluate_held_out(identified, amc07):
 def identified_upright(amc07):
     """The same identification as ``identified``, with the straight-walk tilt removed."""
     return loco.identify_locomotion([amc07[t] for t in TRAIN], preset="heading", upright=True)
-
-
-@pytest.fixture(scope="module")
-def walkcheck(cmu_dir):
-    path = pathlib.Path(os.environ.get("LOCOJAX_WALKCHECK", cmu_dir.parent.parent / "tools" / "walkcheck.py"))
-    if not path.is_file():
-        msg = f"reference checker {path} not found: set LOCOJAX_WALKCHECK"
-        if os.environ.get("CI") == "true":
-            pytest.fail(msg + " (CI=true: it must be present)")
-        pytest.skip(msg)
-    spec = importlib.util.spec_from_file_location("walkcheck", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _bvh_straight_tilt(walkcheck, tmp_path, motion):
