@@ -85,9 +85,10 @@ def test_batch_equals_separate_synthesize(model, paths, batch64):
 
 
 def test_chunked_equals_unchunked(model, paths, batch64):
-    # two chunks of 2 (no remainder: a remainder would compile the graph twice, slowly)
-    chunked = jax.tree_util.tree_map(np.asarray, _batch(model, paths, dtype=jnp.float64, chunk=2))
+    # chunks of 3: the second holds one path and two padding copies, cut off on the host
+    chunked = _batch(model, paths, dtype=jnp.float64, chunk=3)
     for a, b in zip(jax.tree_util.tree_leaves(chunked), jax.tree_util.tree_leaves(batch64)):
+        assert isinstance(a, np.ndarray) and a.dtype == np.float64  # streamed into host arrays
         assert a.shape == b.shape
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-10)
 
@@ -192,6 +193,12 @@ for a, b in zip(jax.tree_util.tree_leaves(one), jax.tree_util.tree_leaves(two)):
 even = synthesize_batch(m, paths[:2], output="expmap", cleanup=False)
 for a in jax.tree_util.tree_leaves(even):
     assert [s.data.shape[0] for s in a.addressable_shards] == [1, 1], a.sharding
+# chunked on both devices: calls of one path per device, the last padded, streamed to the host
+ref = synthesize_batch(m, paths, output="expmap", dtype=jnp.float64, cleanup=False, devices=jax.devices()[:1])
+got = synthesize_batch(m, paths, output="expmap", dtype=jnp.float64, cleanup=False, chunk=1)
+for a, b in zip(jax.tree_util.tree_leaves(ref), jax.tree_util.tree_leaves(got)):
+    assert isinstance(b, np.ndarray) and a.shape == b.shape, (type(b), a.shape, b.shape)
+    assert np.abs(np.asarray(a) - b).max() <= 1e-10
 print("OK")
 """
 

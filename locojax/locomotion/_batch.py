@@ -3,8 +3,8 @@
 The pipeline per path is `drive` (gait generator, PS, the five-chain cascade), the
 optional foot-plant clean-up (`clean_chain_rotations`, on the legs only) and one
 conversion of every joint rotation into the requested kind; the batch is ``jax.vmap``
-over paths, ``lax.map`` over chunks of them, and ``jax.shard_map`` over the local devices
-(a one-axis ``Mesh`` named ``"batch"``). Across hosts, each ``jax.distributed`` process
+over paths and ``jax.shard_map`` over the local devices (a one-axis ``Mesh`` named
+``"batch"``), and a chunked batch one such call per chunk, streamed into host arrays. Across hosts, each ``jax.distributed`` process
 synthesises the slice `distributed_shard` gives it.
 """
 
@@ -50,11 +50,13 @@ class BatchSynthesis(eqx.Module):
       (``pelvis`` is the pelvis joint's position).
 
     ``orders`` is `euler_orders` of the model: the pelvis's, then each chain's joints'.
+    The arrays are JAX arrays on the devices after one call, NumPy arrays on the host
+    after a chunked run (``chunk`` smaller than the batch).
     """
 
-    full_paths: Float[Array, "batch time 3"]
-    pelvis: Array
-    chains: tuple[Array, ...]
+    full_paths: Float[Array | np.ndarray, "batch time 3"]
+    pelvis: Array | np.ndarray
+    chains: tuple[Array | np.ndarray, ...]
     output: str = eqx.field(static=True)
     orders: tuple = eqx.field(static=True)
 
@@ -185,27 +187,26 @@ def _one_path(model: LocomotionModel, main, kind: str, cleanup: bool):
     return full, pelvis, tuple(chains)
 
 
-def _local_batch(model, paths, kind, cleanup, chunk):
-    """The paths on one device: vmapped, ``chunk`` at a time when given."""
+def _local_batch(model, paths, kind, cleanup):
+    """The paths on one device, vmapped."""
+    return jax.vmap(lambda main: _one_path(model, main, kind, cleanup))(paths)
 
-    def one(main):
-        return _one_path(model, main, kind, cleanup)
 
-    if chunk is None or chunk >= paths.shape[0]:
-        return jax.vmap(one)(paths)
-    # lax.map vmaps `one` over `chunk` paths at a time (and the remainder once), so only
-    # one chunk's intermediates are live; the stacked outputs are the same arrays.
-    return jax.lax.map(one, paths, batch_size=chunk)
+def _cast(model, dtype):
+    return jax.tree_util.tree_map(lambda a: a.astype(dtype) if eqx.is_inexact_array(a) else a, model)
 
 
 @eqx.filter_jit
-def _batch_jit(model, paths, kind, cleanup, chunk, mesh):
+def _batch_jit(model, paths, kind, cleanup, mesh, dtype):
+    """One call on ``paths`` (already in ``dtype``); the model is cast inside, where the
+    casts cost nothing at run time."""
+    model = _cast(model, dtype)
     if mesh is None:
-        return _local_batch(model, paths, kind, cleanup, chunk)
+        return _local_batch(model, paths, kind, cleanup)
     params, static = eqx.partition(model, eqx.is_array)
 
     def local(p, x):
-        return _local_batch(eqx.combine(p, static), x, kind, cleanup, chunk)
+        return _local_batch(eqx.combine(p, static), x, kind, cleanup)
 
     # every device rolls out its own paths: no collective, the model replicated; the
     # scans start from replicated initial states, so the varying-axis check is off
@@ -214,20 +215,26 @@ def _batch_jit(model, paths, kind, cleanup, chunk, mesh):
     )
 
 
+_CHECK_BLOCK = 256  # paths checked at a time: bounded float64 temporaries
+
+
 def _check_paths(model, paths: np.ndarray) -> None:
-    """`_checks.path` and `check_speed` for every path, vectorised; per path to name a bad one."""
+    """`_checks.path` and `check_speed` for every path, vectorised over blocks of paths
+    (float64, as `check_speed`); per path to name a bad one."""
     lo, hi = model.gait.allowed_speeds()
-    ok = paths.shape[1] >= 4 and bool(np.all(np.isfinite(paths)))
-    if ok:
-        v = np.linalg.norm(np.diff(paths[:, :, [0, 2]], axis=1), axis=2) * model.fps
-        ok = bool(v.min() >= lo and v.max() <= hi)
-    if ok:
-        return
-    for k, p in enumerate(paths):
-        try:
-            check_speed(model, _checks.path("", p))
-        except ValueError as e:
-            raise ValueError(f"paths[{k}]: {e}") from None
+    for s in range(0, paths.shape[0], _CHECK_BLOCK):
+        block = np.asarray(paths[s : s + _CHECK_BLOCK], np.float64)
+        ok = block.shape[1] >= 4 and bool(np.all(np.isfinite(block)))
+        if ok:
+            v = np.linalg.norm(np.diff(block[:, :, [0, 2]], axis=1), axis=2) * model.fps
+            ok = bool(v.min() >= lo and v.max() <= hi)
+        if ok:
+            continue
+        for k, p in enumerate(block):
+            try:
+                check_speed(model, _checks.path("", p))
+            except ValueError as e:
+                raise ValueError(f"paths[{s + k}]: {e}") from None
 
 
 def _mesh(devices) -> Mesh | None:
@@ -262,16 +269,19 @@ def synthesize_batch(
     accurate to 3e-7 rad).
 
     ``chunk`` (paths per chunk and device, default: all) bounds peak memory: the batch is
-    processed ``chunk`` paths at a time (``lax.map`` over vmapped chunks) inside the same
-    call, with the same results. XLA's temporaries take about 3.5 KiB per live float32
-    character-frame (measured), and the Euler output 288 B per character-frame, so use
-    e.g. ``chunk=128`` for thousands of paths (8192 paths of 10 s: 4.5 GiB peak RSS, of
-    which 2.6 GiB are the output).
+    processed ``chunk`` paths (per device) at a time, one call of the same compiled
+    program per chunk (the last chunk padded with copies of its last path), and each
+    chunk's result is copied into host (NumPy) arrays allocated once for the whole
+    batch, while the next chunk computes; the results equal those of one call. Besides
+    that output (Euler angles: 288 B per character-frame), only one chunk's XLA
+    temporaries (about 1.2 KiB per float32 character-frame without the clean-up, 3.5
+    KiB with it) and two chunks' device results are live, so use e.g. ``chunk=128`` for
+    thousands of paths.
 
     ``devices`` (default: every local device, ``jax.local_devices()``) runs data-parallel:
     the batch axis of a one-axis ``Mesh`` named ``"batch"`` (pass one, or a device list)
     is sharded, each device synthesises its paths (``jax.shard_map``; no communication),
-    and the results stay sharded on the devices. A batch that is not a multiple of the
+    and the results of one call stay sharded on the devices. A batch that is not a multiple of the
     device count is padded with copies of its last path and the padding dropped. In a
     ``jax.distributed`` run, pass each process's own slice (`distributed_shard`).
 
@@ -281,25 +291,74 @@ def synthesize_batch(
     kind = _check_output(output)
     if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
         raise ValueError(f"chunk must be a positive int (paths per chunk) or None, got {chunk!r}")
-    shape = tuple(np.shape(paths))
+    if not isinstance(paths, (np.ndarray, jax.Array)):
+        paths = np.asarray(paths)
+    shape = tuple(paths.shape)
     if len(shape) != 3 or shape[2] != 3:
         raise ValueError(f"paths must have shape (batch, time, 3), got {shape}")
     if shape[0] < 1:
         raise ValueError("paths must hold at least one path")
-    _check_paths(model, np.asarray(paths, np.float64))
+    _check_paths(model, paths)
     mesh = _mesh(devices)
-    cast = jax.tree_util.tree_map(lambda a: a.astype(dtype) if eqx.is_inexact_array(a) else a, model)
-    x = jnp.asarray(paths, dtype)
-    B = shape[0]
-    if mesh is not None:
-        pad = -B % mesh.size
-        if pad:
-            x = jnp.concatenate([x, jnp.broadcast_to(x[-1:], (pad,) + x.shape[1:])], axis=0)
-        x = jax.device_put(x, NamedSharding(mesh, P("batch")))
-    full, pelvis, chains = _batch_jit(cast, x, kind, bool(cleanup), chunk, mesh)
-    if mesh is not None and x.shape[0] != B:
-        full, pelvis, chains = jax.tree_util.tree_map(lambda a: a[:B], (full, pelvis, chains))
-    return BatchSynthesis(full, pelvis, tuple(chains), kind, euler_orders(model))
+    orders = euler_orders(model)
+    B, n_dev = shape[0], 1 if mesh is None else mesh.size
+    step = None if chunk is None else chunk * n_dev
+    if step is None or step >= B:
+        full, pelvis, chains = _run(model, paths, kind, bool(cleanup), mesh, dtype, B)
+        return BatchSynthesis(full, pelvis, tuple(chains), kind, orders)
+    return _streamed(model, paths, kind, bool(cleanup), mesh, dtype, step, orders)
+
+
+def _put(x, mesh, dtype, n: int):
+    """Paths (n or fewer) -> the device input of one call: in ``dtype``, padded to ``n``
+    paths with copies of the last one, sharded over ``mesh``."""
+    x = np.asarray(x, dtype) if isinstance(x, np.ndarray) else jnp.asarray(x, dtype)
+    pad = n - x.shape[0]
+    if pad:
+        xp = np if isinstance(x, np.ndarray) else jnp
+        x = xp.concatenate([x, xp.broadcast_to(x[-1:], (pad,) + x.shape[1:])], axis=0)
+    if mesh is None:
+        return jnp.asarray(x)
+    return jax.device_put(x, NamedSharding(mesh, P("batch")))
+
+
+def _run(model, paths, kind, cleanup, mesh, dtype, B):
+    """The whole batch in one call; on a mesh, padded to a multiple of its size."""
+    n = B if mesh is None else B + (-B % mesh.size)
+    out = _batch_jit(model, _put(paths, mesh, dtype, n), kind, cleanup, mesh, dtype)
+    if n != B:
+        out = jax.tree_util.tree_map(lambda a: a[:B], out)
+    return out
+
+
+def _streamed(model, paths, kind, cleanup, mesh, dtype, step, orders) -> BatchSynthesis:
+    """``step`` paths per call, the results copied into host arrays allocated once.
+
+    Calls are dispatched asynchronously: chunk k + 1 is computing while chunk k is copied
+    out and its device buffers released, so at most two chunks' results and one chunk's
+    temporaries are live besides the host output. The last chunk is padded to ``step``
+    paths (one compiled program for every chunk).
+    """
+    B = paths.shape[0]
+    x_spec = jax.ShapeDtypeStruct((step,) + paths.shape[1:], jnp.dtype(dtype))
+    spec = eqx.filter_eval_shape(_batch_jit, model, x_spec, kind, cleanup, mesh, dtype)
+    host = jax.tree_util.tree_map(lambda a: np.empty((B,) + a.shape[1:], a.dtype), spec)
+    pending = None
+    for s in range(0, B, step):
+        out = _batch_jit(model, _put(paths[s : s + step], mesh, dtype, step), kind, cleanup, mesh, dtype)
+        if pending is not None:
+            _copy_out(host, *pending)
+        pending = (s, out)
+    _copy_out(host, *pending)
+    full, pelvis, chains = host
+    return BatchSynthesis(full, pelvis, tuple(chains), kind, orders)
+
+
+def _copy_out(host, start, out) -> None:
+    for dst, src in zip(jax.tree_util.tree_leaves(host), jax.tree_util.tree_leaves(out)):
+        n = min(src.shape[0], dst.shape[0] - start)
+        dst[start : start + n] = np.asarray(src)[:n]
+        src.delete()
 
 
 def distributed_shard(n: int) -> slice:
