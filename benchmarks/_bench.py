@@ -112,10 +112,10 @@ def make_paths(model, n: int, frames: int):
     from locojax.locomotion import path_from_spec
 
     h, v = float(model.pelvis_height), float(model.walking_speed)
-    out = []
-    for a in np.linspace(-135.0, 135.0, n):
+    out = np.empty((n, frames, 3))  # filled in place: no list of longer paths held beside it
+    for k, a in enumerate(np.linspace(-135.0, 135.0, n)):
         p = path_from_spec(f"line 4; arc 2 {a:.4f}; line 12", speed=v, fps=model.fps, height=h)
         if p.shape[0] < frames:
             raise RuntimeError(f"path of {p.shape[0]} frames is shorter than {frames}; lengthen the spec")
-        out.append(p[:frames])
-    return np.stack(out)
+        out[k] = p[:frames]
+    return out

@@ -80,8 +80,11 @@ from locojax.locomotion import (
 
 
 def bare_fn(model, chunk):
-    """The five-chain cascade alone (locojax.simulate), vmapped (``chunk`` at a time)."""
-    cas = chain_cascade(model.chains, model.neck_columns, model.preset, 3 + 2 * model.preset.harmonics)
+    """The five-chain cascade alone (locojax.simulate), vmapped (``chunk`` at a time).
+
+    The cascade is the one synthesis rolls out: its input is the chain input
+    [PS output (3); path features] and the constant 1, as in `drive`."""
+    cas = chain_cascade(model.chains, model.neck_columns, model.preset, 3 + model.preset.n_features)
     cas = jax.tree_util.tree_map(lambda a: a.astype(jnp.float32) if eqx.is_inexact_array(a) else a, cas)
     x0 = jnp.zeros(cas.nstates, jnp.float32)
 
@@ -114,13 +117,12 @@ def timed(fns: dict, repeats: int, budget: float) -> dict:
     return {k: (first[k], statistics.median(warm[k]), len(warm[k])) for k in fns}
 
 
-def temp_bytes(model, paths, kind, chunk) -> tuple[int, int]:
-    """XLA's temporary and output buffer sizes of the compiled batch call (one device)."""
+def temp_bytes(model, paths, kind, cleanup) -> tuple[int, int]:
+    """XLA's temporary and output buffer sizes of one compiled call on ``paths`` (one device)."""
     from locojax.locomotion._batch import _batch_jit
 
-    cast = jax.tree_util.tree_map(lambda a: a.astype(jnp.float32) if eqx.is_inexact_array(a) else a, model)
-    params, static = eqx.partition(cast, eqx.is_array)
-    f = jax.jit(lambda p, x: _batch_jit(eqx.combine(p, static), x, kind, True, chunk, None))
+    params, static = eqx.partition(model, eqx.is_array)
+    f = jax.jit(lambda p, x: _batch_jit(eqx.combine(p, static), x, kind, cleanup, None, jnp.float32))
     m = f.lower(params, jnp.asarray(paths, jnp.float32)).compile().memory_analysis()
     return int(m.temp_size_in_bytes), int(m.output_size_in_bytes)
 
@@ -132,17 +134,19 @@ def hwm_gib() -> float:
     return kib / 2**20
 
 
-def memory_probe(B: int, frames: int, kind: str, chunk: int) -> None:
+def memory_probe(B: int, frames: int, kind: str, chunk: int, cleanup: bool) -> None:
     """Run in a fresh process: one chunked synthesis, print peak RSS as JSON."""
     model = load_pretrained()
     base = hwm_gib()
     paths = _bench.make_paths(model, B, frames)
+    with_paths = hwm_gib()
     t0 = time.perf_counter()
-    res = synthesize_batch(model, paths, output=kind, chunk=chunk)
+    res = synthesize_batch(model, paths, output=kind, chunk=chunk, cleanup=cleanup)
     jax.block_until_ready(res)
     took = time.perf_counter() - t0
     out_b = sum(a.nbytes for a in jax.tree_util.tree_leaves(res))
-    print(json.dumps({"peak_rss_gib": hwm_gib(), "rss_before_gib": base, "output_gib": out_b / 2**30, "seconds": took}))
+    print(json.dumps({"peak_rss_gib": hwm_gib(), "rss_before_gib": base, "rss_with_paths_gib": with_paths,
+                      "paths_gib": paths.nbytes / 2**30, "output_gib": out_b / 2**30, "seconds": took}))
 
 
 def fmt(x) -> str:
@@ -160,11 +164,11 @@ def main(argv=None):
     ap.add_argument("--budget", type=float, default=30.0, help="seconds of warm runs per row (at least 2 rounds)")
     ap.add_argument("--memory-batch", type=int, default=8192, help="paths of the fresh-process memory probe (0: skip)")
     ap.add_argument("--cores", default="all", help="CPU ids to pin to, comma list, or 'all' (default)")
-    ap.add_argument("--memory-probe", nargs=4, metavar=("B", "FRAMES", "KIND", "CHUNK"), help=argparse.SUPPRESS)
+    ap.add_argument("--memory-probe", nargs=5, metavar=("B", "FRAMES", "KIND", "CHUNK", "CLEANUP"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.memory_probe:
-        B, frames, kind, chunk = args.memory_probe
-        return memory_probe(int(B), int(frames), kind, int(chunk))
+        B, frames, kind, chunk, cleanup = args.memory_probe
+        return memory_probe(int(B), int(frames), kind, int(chunk), cleanup == "1")
 
     devs = jax.local_devices()
     print(
@@ -244,25 +248,28 @@ def main(argv=None):
         del fns, res
 
     # -- table 3: memory
-    print("\n## 3. Memory (float32, Euler output, clean-up; XLA's buffer assignment of the compiled call)\n")
-    print("| paths in the call | chunk | temporaries MiB | temporaries per char-frame KiB | outputs per char-frame B |")
+    print("\n## 3. Memory (float32, Euler output; XLA's buffer assignment of one compiled call)\n")
+    print("| paths in the call | clean-up | temporaries MiB | temporaries per char-frame KiB | outputs per char-frame B |")
     print("|---|---|---|---|---|")
-    for B, chunk in ((64, None), (512, 128)):
-        tmp, outb = temp_bytes(model, pick(B), "euler", chunk)
-        live = (chunk or B) * T
-        print(f"| {B} | {chunk or '-'} | {tmp / 2**20:.0f} | {tmp / live / 1024:.2f} (per live char-frame) | "
-              f"{outb / (B * T):.0f} |")
+    for B in (64, args.chunk):
+        for cleanup in (False, True):
+            tmp, outb = temp_bytes(model, pick(B), "euler", cleanup)
+            print(f"| {B} | {'yes' if cleanup else 'no'} | {tmp / 2**20:.0f} | {tmp / (B * T) / 1024:.2f} | "
+                  f"{outb / (B * T):.0f} |")
     if args.memory_batch:
-        cmd = [sys.executable, __file__, "--cores", args.cores, "--memory-probe", str(args.memory_batch), str(T),
-               "euler", str(args.chunk)]
-        out = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        try:
-            probe = json.loads(out.stdout.strip().splitlines()[-1])
-            print(f"\n# fresh process, {args.memory_batch} paths x {T} frames, euler, chunk {args.chunk}, one device: "
-                  f"peak RSS {probe['peak_rss_gib']:.2f} GiB (after import and model load {probe['rss_before_gib']:.2f}; "
-                  f"outputs {probe['output_gib']:.2f} GiB), {probe['seconds']:.1f} s with compile")
-        except (IndexError, ValueError, KeyError):
-            print(f"\n# memory probe failed: {(out.stdout + out.stderr)[-2000:]}")
+        for cleanup in (False, True):
+            cmd = [sys.executable, __file__, "--cores", args.cores, "--memory-probe", str(args.memory_batch), str(T),
+                   "euler", str(args.chunk), str(int(cleanup))]
+            out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            try:
+                probe = json.loads(out.stdout.strip().splitlines()[-1])
+                print(f"\n# fresh process, {args.memory_batch} paths x {T} frames, euler, clean-up "
+                      f"{'yes' if cleanup else 'no'}, chunk {args.chunk}, one device: peak RSS (VmHWM) "
+                      f"{probe['peak_rss_gib']:.2f} GiB (after import and model load {probe['rss_before_gib']:.2f}, "
+                      f"with the paths {probe['rss_with_paths_gib']:.2f}: paths {probe['paths_gib']:.2f}, outputs "
+                      f"{probe['output_gib']:.2f} GiB), {probe['seconds']:.1f} s with compile")
+            except (IndexError, ValueError, KeyError):
+                print(f"\n# memory probe failed: {(out.stdout + out.stderr)[-2000:]}")
     print(f"# load avg at end {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 
