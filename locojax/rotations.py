@@ -287,9 +287,10 @@ def _exp_parts(x: _Array, y: _Array, z: _Array) -> tuple[_Array, _Array, _Array,
     # double-where: the exact branch sees theta = 1 in the small-angle region so
     # sin(theta/2)/theta (0/0 at theta = 0) and sqrt'(0) never enter the gradient.
     th = xp.sqrt(xp.where(small, 1.0, theta2))
-    w = xp.where(small, 1 - theta2 / 8 + theta2 * theta2 / 384, xp.cos(th / 2))
+    sin_h, cos_h = _sin_cos(th / 2)
+    w = xp.where(small, 1 - theta2 / 8 + theta2 * theta2 / 384, cos_h)
     # sin(theta/2)/theta = 1/2 - theta^2/48 + theta^4/3840 - ...
-    k = xp.where(small, 0.5 - theta2 / 48 + theta2 * theta2 / 3840, xp.sin(th / 2) / th)
+    k = xp.where(small, 0.5 - theta2 / 48 + theta2 * theta2 / 3840, sin_h / th)
     return w, k * x, k * y, k * z
 
 
@@ -361,6 +362,36 @@ def _atan2(y: _Array, x: _Array) -> _Array:
     r = xp.where(ay > ax, math.pi / 2 - r, r)  # atan(|y| / |x|) in [0, pi/2]
     r = xp.where(x < 0, math.pi - r, r)
     return xp.where(y < 0, -r, r)
+
+
+# sin and cos (Taylor, to h^11 and h^12) on |h| <= pi/2, h half the argument reduced to
+# [-pi, pi] by 2 pi split in two parts (Cody and Waite; n 2 pi exact for |n| < 2^16).
+_TWO_PI_HI, _TWO_PI_LO = 6.28125, 2 * math.pi - 6.28125
+_SIN_P = tuple(1.0 / math.factorial(k) * (-1) ** (k // 2) for k in (3, 5, 7, 9, 11))
+_COS_P = tuple(1.0 / math.factorial(k) * (-1) ** (k // 2) for k in (2, 4, 6, 8, 10, 12))
+
+
+def _sin_cos(x: _Array) -> tuple[_Array, _Array]:
+    """(sin x, cos x); for float32 a polynomial, else ``xp.sin``, ``xp.cos``.
+
+    XLA's CPU sin and cos cost about 17 ns an element each (measured, against 3 for this
+    pair), and batch synthesis takes a pair per joint and frame. The float32 branch
+    reduces x to r in [-pi, pi], evaluates sine and cosine of r / 2 by their Taylor
+    polynomials and doubles the angle: absolute error below 6e-7 for |x| < 1e4 (float32
+    resolution at pi is 2.4e-7). Differentiable. Other dtypes keep the library functions.
+    """
+    xp = _xp(x)
+    if x.dtype != xp.float32:
+        return xp.sin(x), xp.cos(x)
+    n = xp.round(x * (1 / (2 * math.pi)))
+    h = 0.5 * ((x - n * _TWO_PI_HI) - n * _TWO_PI_LO)
+    z = h * h
+    s3, s5, s7, s9, s11 = _SIN_P
+    c2, c4, c6, c8, c10, c12 = _COS_P
+    sh = h + h * z * (s3 + z * (s5 + z * (s7 + z * (s9 + z * s11))))
+    ch = 1 + z * (c2 + z * (c4 + z * (c6 + z * (c8 + z * (c10 + z * c12)))))
+    # cos r from the smaller of the two halves' squares: accurate near r = 0 and r = +-pi
+    return 2 * sh * ch, xp.where(z < (math.pi / 4) ** 2, 1 - 2 * sh * sh, 2 * ch * ch - 1)
 
 
 def _wrap_pi(a: _Array) -> _Array:

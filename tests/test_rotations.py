@@ -527,6 +527,23 @@ def test_float32_atan2_accuracy_and_gradient():
     assert all(np.isfinite(np.asarray(d)) for d in g(z, z))
 
 
+def test_float32_sin_cos_accuracy_and_gradient():
+    rng = np.random.default_rng(5)
+    x = np.concatenate([rng.uniform(-4, 4, 20000), rng.uniform(-1e3, 1e3, 20000)]).astype(np.float32)
+    x[:5] = [0.0, math.pi, -math.pi, math.pi / 2, 2 * math.pi]
+    s, c = (np.asarray(a) for a in rot._sin_cos(jnp.asarray(x)))
+    assert s.dtype == c.dtype == np.float32
+    x64 = x.astype(np.float64)
+    np.testing.assert_allclose(s, np.sin(x64), rtol=0, atol=6e-7)
+    np.testing.assert_allclose(c, np.cos(x64), rtol=0, atol=6e-7)
+    g = jax.jit(jax.vmap(jax.grad(lambda t: rot._sin_cos(t)[0])))
+    np.testing.assert_allclose(np.asarray(g(jnp.asarray(x[:20000]))), np.cos(x64[:20000]), rtol=0, atol=2e-6)
+    # other dtypes: the library functions
+    s64, c64 = rot._sin_cos(jnp.asarray(x64))
+    np.testing.assert_array_equal(np.asarray(s64), np.asarray(jnp.sin(jnp.asarray(x64))))
+    np.testing.assert_array_equal(np.asarray(c64), np.asarray(jnp.cos(jnp.asarray(x64))))
+
+
 @pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
 def test_expmap_to_euler_gradients_finite_near_zero_and_pi(dtype):
     u = np.array([0.3, -0.5, 0.81]) / np.linalg.norm([0.3, -0.5, 0.81])

@@ -22,7 +22,7 @@ def _rotations(xp):
 
 def yaw_matrix(psi):
     xp = _xp(psi)
-    c, s = xp.cos(psi), xp.sin(psi)
+    s, c = _rot._sin_cos(psi)
     z, o = xp.zeros_like(psi), xp.ones_like(psi)
     return xp.stack([xp.stack([c, z, s], -1), xp.stack([z, o, z], -1), xp.stack([-s, z, c], -1)], -2)
 
@@ -30,7 +30,7 @@ def yaw_matrix(psi):
 def to_heading_frame(vectors, psi):
     """World vectors (T, 3) -> (forward, left, up) components for heading psi."""
     xp = _xp(vectors, psi)
-    s, c = xp.sin(psi), xp.cos(psi)
+    s, c = _rot._sin_cos(psi)
     return xp.stack(
         [vectors[:, 0] * s + vectors[:, 2] * c, vectors[:, 0] * c - vectors[:, 2] * s, vectors[:, 1]], axis=1
     )
@@ -38,7 +38,7 @@ def to_heading_frame(vectors, psi):
 
 def from_heading_frame(local, psi):
     xp = _xp(local, psi)
-    s, c = xp.sin(psi), xp.cos(psi)
+    s, c = _rot._sin_cos(psi)
     f, l, up = local[:, 0], local[:, 1], local[:, 2]
     return xp.stack([f * s + l * c, up, f * c - l * s], axis=1)
 

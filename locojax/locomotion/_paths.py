@@ -30,6 +30,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Real
 
 from .. import _checks
+from .. import rotations as _rot
 from .._xp import namespace as _xp
 from ._limits import check_segments_size, check_synthesis_size, polygon_length
 
@@ -646,7 +647,7 @@ def _heading(path, min_step):
     tangent = xp.gradient(ground, axis=0)
     step = xp.linalg.norm(tangent, axis=1)
     moving = step > min_step
-    raw = xp.arctan2(tangent[:, 0], tangent[:, 1])
+    raw = _rot._atan2(tangent[:, 0], tangent[:, 1])  # float32: the polynomial atan2
     idx = xp.arange(path.shape[0])
     held_idx = xp.where(moving, idx, -1)
     # last moving sample so far
@@ -718,4 +719,5 @@ def phase_features(phase: Float[ArrayLike, " time"], harmonics: int) -> Float[Ar
     xp = _xp(phase)
     k = xp.arange(1, harmonics + 1, dtype=phase.dtype)
     arg = phase[:, None] * k[None, :]
-    return xp.stack([xp.cos(arg), xp.sin(arg)], axis=2).reshape(phase.shape[0], 2 * harmonics)
+    s, c = _rot._sin_cos(arg)  # float32: the polynomial pair
+    return xp.stack([c, s], axis=2).reshape(phase.shape[0], 2 * harmonics)
