@@ -340,12 +340,11 @@ def _streamed(model, paths, kind, cleanup, mesh, dtype, step, orders) -> BatchSy
     paths (one compiled program for every chunk).
     """
     B = paths.shape[0]
-    x_spec = jax.ShapeDtypeStruct((step,) + paths.shape[1:], jnp.dtype(dtype))
-    spec = eqx.filter_eval_shape(_batch_jit, model, x_spec, kind, cleanup, mesh, dtype)
-    host = jax.tree_util.tree_map(lambda a: np.empty((B,) + a.shape[1:], a.dtype), spec)
-    pending = None
+    host = pending = None
     for s in range(0, B, step):
         out = _batch_jit(model, _put(paths[s : s + step], mesh, dtype, step), kind, cleanup, mesh, dtype)
+        if host is None:  # shapes and dtypes are known before the values
+            host = jax.tree_util.tree_map(lambda a: np.empty((B,) + a.shape[1:], a.dtype), out)
         if pending is not None:
             _copy_out(host, *pending)
         pending = (s, out)
