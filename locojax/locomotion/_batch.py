@@ -22,7 +22,12 @@ from .. import rotations as _rot
 from ._footplant import _fk, clean_chain_rotations
 from ._model import LocomotionModel
 from .. import _checks
-from ._synthesis import check_speed, drive, euler_orders
+from .._statespace import StateSpace, simulate
+from ._block import affine
+from ._features import from_heading_frame, path_features, pelvis_rotation
+from ._gait import path_speed_turn
+from ._paths import heading_from_path
+from ._synthesis import _split_outputs, _with_one, chain_cascade, check_speed, drive, euler_orders
 
 #: Output kinds of `synthesize_batch`, cheapest first: the cascade's exp-maps as they come,
 #: unit quaternions (one sin/cos pair per joint), Euler angles in each joint's BVH order
@@ -153,10 +158,61 @@ def _ancestry(parents, j):
     return out
 
 
+def _ps_cascade(model: LocomotionModel, n_features: int) -> StateSpace:
+    r"""PS and the chain cascade as one linear system on [path features; 1].
+
+    The cascade's input is w = [PS output (3); path features; 1] and PS's output is
+    C_p x_p + D_p [features; 1], so with the cascade's B = [B_0, B_f] (PS columns, the
+    rest) the joint system is block lower-triangular,
+
+        A = [[A_p, 0], [B_0 C_p, A_c]],  B = [B_p; B_0 D_p + B_f],
+        C = [[C_p, 0], [D_0 C_p, C_c]],  D = [D_p; D_0 D_p + D_f],
+
+    with the PS output first. In the heading preset the legs and trunk take no PS input
+    (B_0 = 0), so the products are exact zeros and one scan gives what two gave.
+    """
+    cas = chain_cascade(model.chains, model.neck_columns, model.preset, 3 + n_features)
+    ps = model.ps.model
+    Bp, Dp = affine(model.ps)
+    n_p, n_c = ps.A.shape[0], cas.A.shape[0]
+    top = jnp.concatenate([ps.A, jnp.zeros((n_p, n_c), ps.A.dtype)], axis=1)
+    A = jnp.concatenate([top, jnp.concatenate([cas.B[:, :3] @ ps.C, cas.A], axis=1)], axis=0)
+    B = jnp.concatenate([Bp, cas.B[:, :3] @ Dp + cas.B[:, 3:]], axis=0)
+    top = jnp.concatenate([ps.C, jnp.zeros((ps.C.shape[0], n_c), ps.C.dtype)], axis=1)
+    C = jnp.concatenate([top, jnp.concatenate([cas.D[:, :3] @ ps.C, cas.C], axis=1)], axis=0)
+    D = jnp.concatenate([Dp, cas.D[:, :3] @ Dp + cas.D[:, 3:]], axis=0)
+    return StateSpace(A, B, C, D)
+
+
+def _drive(model: LocomotionModel, main):
+    """`drive` of an artificial path -> (full path, pelvis rotations, five chain outputs).
+
+    In the heading preset PS is driven by the path features alone, as are the chains, so
+    PS and the cascade roll out as one system (`_ps_cascade`): one scan over time where
+    `drive` runs two. The paper's preset (PS on the absolute path, chains on the pelvis
+    exp-map) keeps `drive`.
+    """
+    preset = model.preset
+    if preset.pelvis_frame != "heading":
+        full, _, pelvis_R, outs = drive(model, main, None, model.fps)
+        return full, pelvis_R, outs
+    gait, fps = model.gait, model.fps
+    psi = heading_from_path(main)
+    speed, turn = path_speed_turn(main, psi, fps)
+    phase = gait.generate_phase(speed, fps)
+    full = main + from_heading_frame(gait.generate_zigzag(phase, speed), psi)
+    feats = path_features(preset, phase, speed, turn)
+    x0 = jnp.concatenate([model.ps.x0] + [b.x0 for b in model.chains])
+    y = simulate(_ps_cascade(model, feats.shape[1]), _with_one(feats), x0)
+    n_ps = model.ps.model.noutputs
+    pelvis_R = pelvis_rotation(preset, y[:, :n_ps], psi)
+    return full, pelvis_R, _split_outputs(y[:, n_ps:], model.chains)
+
+
 def _one_path(model: LocomotionModel, main, kind: str, cleanup: bool):
     """One artificial path (T, 3) -> (full path, pelvis, five chains) in ``kind``."""
     orders = euler_orders(model)
-    full, _, pelvis_R, outs = drive(model, main, None, model.fps)
+    full, pelvis_R, outs = _drive(model, main)
     T = main.shape[0]
     v = [o.reshape(T, -1, 3) for o in outs]
     mats = [None] * len(v)  # chains known as matrices (the cleaned legs)
