@@ -146,6 +146,17 @@ def test_quaternions_without_cleanup_equal_synthesize(model, paths):
         np.testing.assert_allclose(R, motion.rotations[:, [sk.index(n) for n in joints]], atol=1e-9)
 
 
+def test_expmap_and_quat_pelvis_from_quaternions_equal_the_matrix_route(model, paths):
+    """Without the clean-up the pelvis's exp-map and quaternion come from quaternions
+    (yaw composed with PS's exp-map); the matrix output takes the matrices."""
+    kw = dict(dtype=jnp.float64, cleanup=False)
+    R = np.asarray(synthesize_batch(model, paths[:2], output="matrix", **kw).pelvis)
+    v = np.asarray(synthesize_batch(model, paths[:2], output="expmap", **kw).pelvis)
+    q = np.asarray(synthesize_batch(model, paths[:2], output="quat", **kw).pelvis)
+    np.testing.assert_allclose(v, np.asarray(rot.matrix_to_expmap(R)), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(q, np.asarray(rot.matrix_to_quat_wxyz(R)), rtol=0, atol=1e-10)
+
+
 @pytest.mark.parametrize("order_mix", [("ZYX",) * 3, ("XZY", "ZYX", "YXZ")])
 @pytest.mark.parametrize("from_matrix", [False, True])
 def test_conversions_match_scipy(order_mix, from_matrix):

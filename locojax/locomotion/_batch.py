@@ -184,16 +184,19 @@ def _ps_cascade(model: LocomotionModel, n_features: int) -> StateSpace:
     return StateSpace(A, B, C, D)
 
 
-def _drive(model: LocomotionModel, main):
+def _drive(model: LocomotionModel, main, pelvis_quat: bool = False):
     """`drive` of an artificial path -> (full path, pelvis rotations, five chain outputs).
 
     In the heading preset PS is driven by the path features alone, as are the chains, so
     PS and the cascade roll out as one system (`_ps_cascade`): one scan over time where
     `drive` runs two. The paper's preset (PS on the absolute path, chains on the pelvis
-    exp-map) keeps `drive`.
+    exp-map) keeps `drive`. ``pelvis_quat`` (heading preset only) gives the pelvis
+    rotation as quaternion components (w, x, y, z), the heading's yaw composed with PS's
+    exp-map, ``q_yaw(psi) q(v)``, without the rotation matrices.
     """
     preset = model.preset
     if preset.pelvis_frame != "heading":
+        assert not pelvis_quat
         full, _, pelvis_R, outs = drive(model, main, None, model.fps)
         return full, pelvis_R, outs
     gait, fps = model.gait, model.fps
@@ -205,14 +208,22 @@ def _drive(model: LocomotionModel, main):
     x0 = jnp.concatenate([model.ps.x0] + [b.x0 for b in model.chains])
     y = simulate(_ps_cascade(model, feats.shape[1]), _with_one(feats), x0)
     n_ps = model.ps.model.noutputs
-    pelvis_R = pelvis_rotation(preset, y[:, :n_ps], psi)
-    return full, pelvis_R, _split_outputs(y[:, n_ps:], model.chains)
+    if pelvis_quat:
+        w, x, yq, z = _rot._exp_parts(y[:, 0], y[:, 1], y[:, 2])
+        s, c = _rot._sin_cos(psi / 2)  # q_yaw = (c, 0, s, 0): about +y, as `yaw_matrix`
+        pelvis = (c * w - s * yq, c * x + s * z, c * yq + s * w, c * z - s * x)
+    else:
+        pelvis = pelvis_rotation(preset, y[:, :n_ps], psi)
+    return full, pelvis, _split_outputs(y[:, n_ps:], model.chains)
 
 
 def _one_path(model: LocomotionModel, main, kind: str, cleanup: bool):
     """One artificial path (T, 3) -> (full path, pelvis, five chains) in ``kind``."""
     orders = euler_orders(model)
-    full, pelvis_R, outs = _drive(model, main)
+    # exp-map and quaternion output of the pelvis straight from quaternions (no clean-up,
+    # which adjusts the pelvis as a matrix)
+    pelvis_quat = not cleanup and kind in ("expmap", "quat") and model.preset.pelvis_frame == "heading"
+    full, pelvis_R, outs = _drive(model, main, pelvis_quat)
     T = main.shape[0]
     v = [o.reshape(T, -1, 3) for o in outs]
     mats = [None] * len(v)  # chains known as matrices (the cleaned legs)
@@ -229,7 +240,13 @@ def _one_path(model: LocomotionModel, main, kind: str, cleanup: bool):
         R = tuple(m if m is not None else _from_expmap(x, "matrix", "") for m, x in zip(mats, v))
         pelvis, chains = _positions(model.skeleton, model.spec, full, pelvis_R, R)
         return full, pelvis, chains
-    pelvis = _from_matrix(pelvis_R, kind, orders[0])
+    if pelvis_quat:
+        w, x, y, z = pelvis_R
+        sign = jnp.where(w < 0, -1.0, 1.0)  # w >= 0, as `matrix_to_quat_wxyz`
+        q = _rot._stack_last((sign * w, sign * x, sign * y, sign * z))
+        pelvis = q if kind == "quat" else _rot._log(q)
+    else:
+        pelvis = _from_matrix(pelvis_R, kind, orders[0])
     chains = [None if m is None else _convert(m, kind, o, True) for m, o in zip(mats, orders[1:])]
     # the chains still exp-maps are converted as one array (their joints side by side):
     # one pass over the cascade's output, where five slices of it took twice as long
