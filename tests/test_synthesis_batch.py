@@ -93,6 +93,19 @@ def test_chunked_equals_unchunked(model, paths, batch64):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-10)
 
 
+def test_streamed_calls_equal_one_call(model, paths, monkeypatch):
+    """One chunk per call: the host arrays are filled by two calls, the second padded."""
+    from locojax.locomotion import _batch
+
+    kw = dict(output="expmap", dtype=jnp.float64, cleanup=False)
+    ref = synthesize_batch(model, paths, **kw)
+    monkeypatch.setattr(_batch, "_CHUNKS_PER_CALL", 1)
+    got = synthesize_batch(model, paths, chunk=3, **kw)
+    for a, b in zip(jax.tree_util.tree_leaves(ref), jax.tree_util.tree_leaves(got)):
+        assert isinstance(b, np.ndarray) and a.shape == b.shape
+        np.testing.assert_allclose(b, np.asarray(a), rtol=0, atol=1e-10)
+
+
 def test_float32_matches_float64(model, paths, batch64):
     # x64 off inside: every intermediate (jnp.zeros defaults included) is then float32.
     with jax.enable_x64(False):

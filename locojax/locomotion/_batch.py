@@ -260,9 +260,17 @@ def _one_path(model: LocomotionModel, main, kind: str, cleanup: bool):
     return full, pelvis, tuple(chains)
 
 
-def _local_batch(model, paths, kind, cleanup):
-    """The paths on one device, vmapped."""
-    return jax.vmap(lambda main: _one_path(model, main, kind, cleanup))(paths)
+def _local_batch(model, paths, kind, cleanup, chunk):
+    """The paths on one device: vmapped, ``chunk`` at a time when given."""
+
+    def one(main):
+        return _one_path(model, main, kind, cleanup)
+
+    if chunk is None or chunk >= paths.shape[0]:
+        return jax.vmap(one)(paths)
+    # lax.map vmaps `one` over `chunk` paths at a time, so only one chunk's intermediates
+    # are live, in buffers the call allocates once
+    return jax.lax.map(one, paths, batch_size=chunk)
 
 
 def _cast(model, dtype):
@@ -270,16 +278,16 @@ def _cast(model, dtype):
 
 
 @eqx.filter_jit
-def _batch_jit(model, paths, kind, cleanup, mesh, dtype):
-    """One call on ``paths`` (already in ``dtype``); the model is cast inside, where the
-    casts cost nothing at run time."""
+def _batch_jit(model, paths, kind, cleanup, mesh, dtype, chunk=None):
+    """One call on ``paths`` (already in ``dtype``), ``chunk`` paths per device at a time;
+    the model is cast inside, where the casts cost nothing at run time."""
     model = _cast(model, dtype)
     if mesh is None:
-        return _local_batch(model, paths, kind, cleanup)
+        return _local_batch(model, paths, kind, cleanup, chunk)
     params, static = eqx.partition(model, eqx.is_array)
 
     def local(p, x):
-        return _local_batch(eqx.combine(p, static), x, kind, cleanup)
+        return _local_batch(eqx.combine(p, static), x, kind, cleanup, chunk)
 
     # every device rolls out its own paths: no collective, the model replicated; the
     # scans start from replicated initial states, so the varying-axis check is off
@@ -333,8 +341,8 @@ def synthesize_batch(
 ) -> BatchSynthesis:
     """Many characters at once: artificial paths (batch, time, 3) in metres -> a `BatchSynthesis`.
 
-    One jit-compiled call rolls out the gait generator, PS and the five chains for every
-    path (as `synthesize` with ``real=False``), holds planted feet in place (``cleanup``,
+    One jit-compiled call rolls out the gait generator, PS and the five chains (one
+    linear system, `_ps_cascade`) for every path (as `synthesize` with ``real=False``), holds planted feet in place (``cleanup``,
     the same clean-up as `synthesize`, run on the legs inside the call) and converts each
     rotation once into ``output`` (see `OUTPUT_KINDS` and `BatchSynthesis`): choose the
     kind you use, the conversions are most of the cost. Runs in ``dtype`` (float32 by
@@ -342,14 +350,14 @@ def synthesize_batch(
     accurate to 3e-7 rad).
 
     ``chunk`` (paths per chunk and device, default: all) bounds peak memory: the batch is
-    processed ``chunk`` paths (per device) at a time, one call of the same compiled
-    program per chunk (the last chunk padded with copies of its last path), and each
-    chunk's result is copied into host (NumPy) arrays allocated once for the whole
-    batch, while the next chunk computes; the results equal those of one call. Besides
-    that output (Euler angles: 288 B per character-frame), only one chunk's XLA
-    temporaries (about 1.2 KiB per float32 character-frame without the clean-up, 3.5
-    KiB with it) and two chunks' device results are live, so use e.g. ``chunk=128`` for
-    thousands of paths.
+    processed ``chunk`` paths (per device) at a time, `_CHUNKS_PER_CALL` chunks per call
+    of one compiled program (``lax.map`` inside the call; the last chunk padded with
+    copies of its last path), and each call's result is copied into host (NumPy) arrays
+    allocated once for the whole batch while the next call computes; the results equal
+    those of one call. Besides that output (Euler angles: 288 B per character-frame),
+    one chunk's XLA temporaries (about 1.2 KiB per float32 character-frame without the
+    clean-up, 3.5 KiB with it) and two calls' results are live, so use e.g.
+    ``chunk=128`` for thousands of paths.
 
     ``devices`` (default: every local device, ``jax.local_devices()``) runs data-parallel:
     the batch axis of a one-axis ``Mesh`` named ``"batch"`` (pass one, or a device list)
@@ -379,7 +387,7 @@ def synthesize_batch(
     if step is None or step >= B:
         full, pelvis, chains = _run(model, paths, kind, bool(cleanup), mesh, dtype, B)
         return BatchSynthesis(full, pelvis, tuple(chains), kind, orders)
-    return _streamed(model, paths, kind, bool(cleanup), mesh, dtype, step, orders)
+    return _streamed(model, paths, kind, bool(cleanup), mesh, dtype, chunk, orders)
 
 
 def _put(x, mesh, dtype, n: int):
@@ -404,18 +412,28 @@ def _run(model, paths, kind, cleanup, mesh, dtype, B):
     return out
 
 
-def _streamed(model, paths, kind, cleanup, mesh, dtype, step, orders) -> BatchSynthesis:
-    """``step`` paths per call, the results copied into host arrays allocated once.
+#: Chunks per call of a streamed batch: XLA's CPU runtime allocates a call's temporaries
+#: afresh (page faults on first touch), so a call runs several chunks (``lax.map``) in
+#: the same buffers; its result, two calls' at most, is what the host copy adds.
+_CHUNKS_PER_CALL = 4
 
-    Calls are dispatched asynchronously: chunk k + 1 is computing while chunk k is copied
-    out and its device buffers released, so at most two chunks' results and one chunk's
-    temporaries are live besides the host output. The last chunk is padded to ``step``
-    paths (one compiled program for every chunk).
+
+def _streamed(model, paths, kind, cleanup, mesh, dtype, chunk, orders) -> BatchSynthesis:
+    """The batch in calls of `_CHUNKS_PER_CALL` chunks, copied into host arrays allocated once.
+
+    Calls are dispatched asynchronously: call k + 1 is computing while call k's result
+    is copied out and its device buffers released, so at most two calls' results and one
+    chunk's temporaries are live besides the host output. The last call holds the
+    remaining chunks, the last of them padded with copies of its last path.
     """
     B = paths.shape[0]
+    step = chunk * (1 if mesh is None else mesh.size)  # paths per chunk, all devices
+    per_call = step * _CHUNKS_PER_CALL
     host = pending = None
-    for s in range(0, B, step):
-        out = _batch_jit(model, _put(paths[s : s + step], mesh, dtype, step), kind, cleanup, mesh, dtype)
+    for s in range(0, B, per_call):
+        n = min(per_call, -(-(B - s) // step) * step)
+        x = _put(paths[s : s + n], mesh, dtype, n)
+        out = _batch_jit(model, x, kind, cleanup, mesh, dtype, chunk)
         if host is None:  # shapes and dtypes are known before the values
             host = jax.tree_util.tree_map(lambda a: np.empty((B,) + a.shape[1:], a.dtype), out)
         if pending is not None:
