@@ -1,15 +1,18 @@
 """Synthesis throughput of the full body, in character-frames per second, per output kind.
 
 locojax: ``synthesize_batch(model, paths, output=KIND, dtype=float32)`` with the pretrained
-model: one jitted call that runs the gait generator (zig-zag, stride phase), the heading
-from the path tangent, PS, the five chains as one cascade (``chain_cascade``), the
-foot-plant clean-up on the legs (``cleanup``) and one conversion of every joint rotation
-into KIND, for batches of B paths of 10 s (1200 frames at 120 Hz); batches above
-``--chunk`` use its ``chunk`` argument (paths per chunk and device) to bound memory.
+model: a jitted call that runs the gait generator (zig-zag, stride phase), the heading
+from the path tangent, PS and the five chains (one linear system), the foot-plant
+clean-up on the legs (``cleanup``) and one conversion of every joint rotation into
+KIND, for batches of B paths of 10 s (1200 frames at 120 Hz); batches above ``--chunk``
+use its ``chunk`` argument (paths per chunk and device): calls of a few chunks each,
+streamed into host arrays (the host copy is part of the measured time).
 
 Reference: the bare rollout of the same size, the five-chain cascade alone
-(``locojax.simulate`` of ``chain_cascade``, vmapped, random inputs, the same chunks), in
-the same process, so every ratio is taken within one run on the same load.
+(``locojax.simulate`` of ``chain_cascade``: 30 states, the cascade's 18 input columns,
+[PS output; path features; 1], and 66 outputs; vmapped, random inputs, the same chunks,
+``lax.map`` in one call, the result left on the device), in the same process, so every
+ratio is taken within one run on the same load.
 
 Tables, in one run:
 
@@ -18,8 +21,9 @@ Tables, in one run:
 2. Euler output with the clean-up at each of ``--batches``, on one and on all
    ``--devices`` (forced host devices on a CPU: ``--xla_force_host_platform_device_count``,
    set here before JAX starts), with the bare rollout at each size.
-3. Memory: XLA's compiled temporary buffers per character-frame (chunked and not), and
-   the peak RSS of a fresh process that synthesises ``--memory-batch`` paths chunked.
+3. Memory: XLA's compiled temporary buffers per character-frame of one call (with and
+   without the clean-up), and the peak RSS (VmHWM) of a fresh process that makes
+   ``--memory-batch`` paths and synthesises them chunked, with and without the clean-up.
 
 Threads: the process is pinned with ``os.sched_setaffinity`` to ``--cores`` (default: all
 CPUs) before numpy and jax start, and XLA's Eigen pool is off
