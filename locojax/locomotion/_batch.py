@@ -413,9 +413,11 @@ def _run(model, paths, kind, cleanup, mesh, dtype, B):
 
 
 #: Chunks per call of a streamed batch: XLA's CPU runtime allocates a call's temporaries
-#: afresh (page faults on first touch), so a call runs several chunks (``lax.map``) in
-#: the same buffers; its result, two calls' at most, is what the host copy adds.
-_CHUNKS_PER_CALL = 4
+#: afresh (page faults on first touch), so a call runs more than one chunk (``lax.map``)
+#: in the same buffers; two calls' results are live at most, beside the host output
+#: (8192 paths of 10 s, Euler output, chunks of 128: peak RSS 3.48 GiB at one chunk per
+#: call, 3.57 at two, 4.31 at four; measured).
+_CHUNKS_PER_CALL = 2
 
 
 def _streamed(model, paths, kind, cleanup, mesh, dtype, chunk, orders) -> BatchSynthesis:
