@@ -85,11 +85,25 @@ def test_batch_equals_separate_synthesize(model, paths, batch64):
 
 
 def test_chunked_equals_unchunked(model, paths, batch64):
-    # two chunks of 2 (no remainder: a remainder would compile the graph twice, slowly)
-    chunked = jax.tree_util.tree_map(np.asarray, _batch(model, paths, dtype=jnp.float64, chunk=2))
+    # chunks of 3: the second holds one path and two padding copies, cut off on the host
+    chunked = _batch(model, paths, dtype=jnp.float64, chunk=3)
     for a, b in zip(jax.tree_util.tree_leaves(chunked), jax.tree_util.tree_leaves(batch64)):
+        assert isinstance(a, np.ndarray) and a.dtype == np.float64  # streamed into host arrays
         assert a.shape == b.shape
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-10)
+
+
+def test_streamed_calls_equal_one_call(model, paths, monkeypatch):
+    """One chunk per call: the host arrays are filled by two calls, the second padded."""
+    from locojax.locomotion import _batch
+
+    kw = dict(output="expmap", dtype=jnp.float64, cleanup=False)
+    ref = synthesize_batch(model, paths, **kw)
+    monkeypatch.setattr(_batch, "_CHUNKS_PER_CALL", 1)
+    got = synthesize_batch(model, paths, chunk=3, **kw)
+    for a, b in zip(jax.tree_util.tree_leaves(ref), jax.tree_util.tree_leaves(got)):
+        assert isinstance(b, np.ndarray) and a.shape == b.shape
+        np.testing.assert_allclose(b, np.asarray(a), rtol=0, atol=1e-10)
 
 
 def test_float32_matches_float64(model, paths, batch64):
@@ -145,6 +159,17 @@ def test_quaternions_without_cleanup_equal_synthesize(model, paths):
         np.testing.assert_allclose(R, motion.rotations[:, [sk.index(n) for n in joints]], atol=1e-9)
 
 
+def test_expmap_and_quat_pelvis_from_quaternions_equal_the_matrix_route(model, paths):
+    """Without the clean-up the pelvis's exp-map and quaternion come from quaternions
+    (yaw composed with PS's exp-map); the matrix output takes the matrices."""
+    kw = dict(dtype=jnp.float64, cleanup=False)
+    R = np.asarray(synthesize_batch(model, paths[:2], output="matrix", **kw).pelvis)
+    v = np.asarray(synthesize_batch(model, paths[:2], output="expmap", **kw).pelvis)
+    q = np.asarray(synthesize_batch(model, paths[:2], output="quat", **kw).pelvis)
+    np.testing.assert_allclose(v, np.asarray(rot.matrix_to_expmap(R)), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(q, np.asarray(rot.matrix_to_quat_wxyz(R)), rtol=0, atol=1e-10)
+
+
 @pytest.mark.parametrize("order_mix", [("ZYX",) * 3, ("XZY", "ZYX", "YXZ")])
 @pytest.mark.parametrize("from_matrix", [False, True])
 def test_conversions_match_scipy(order_mix, from_matrix):
@@ -192,6 +217,12 @@ for a, b in zip(jax.tree_util.tree_leaves(one), jax.tree_util.tree_leaves(two)):
 even = synthesize_batch(m, paths[:2], output="expmap", cleanup=False)
 for a in jax.tree_util.tree_leaves(even):
     assert [s.data.shape[0] for s in a.addressable_shards] == [1, 1], a.sharding
+# chunked on both devices: calls of one path per device, the last padded, streamed to the host
+ref = synthesize_batch(m, paths, output="expmap", dtype=jnp.float64, cleanup=False, devices=jax.devices()[:1])
+got = synthesize_batch(m, paths, output="expmap", dtype=jnp.float64, cleanup=False, chunk=1)
+for a, b in zip(jax.tree_util.tree_leaves(ref), jax.tree_util.tree_leaves(got)):
+    assert isinstance(b, np.ndarray) and a.shape == b.shape, (type(b), a.shape, b.shape)
+    assert np.abs(np.asarray(a) - b).max() <= 1e-10
 print("OK")
 """
 

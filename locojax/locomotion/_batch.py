@@ -3,8 +3,8 @@
 The pipeline per path is `drive` (gait generator, PS, the five-chain cascade), the
 optional foot-plant clean-up (`clean_chain_rotations`, on the legs only) and one
 conversion of every joint rotation into the requested kind; the batch is ``jax.vmap``
-over paths, ``lax.map`` over chunks of them, and ``jax.shard_map`` over the local devices
-(a one-axis ``Mesh`` named ``"batch"``). Across hosts, each ``jax.distributed`` process
+over paths and ``jax.shard_map`` over the local devices (a one-axis ``Mesh`` named
+``"batch"``), and a chunked batch one such call per chunk, streamed into host arrays. Across hosts, each ``jax.distributed`` process
 synthesises the slice `distributed_shard` gives it.
 """
 
@@ -22,7 +22,12 @@ from .. import rotations as _rot
 from ._footplant import _fk, clean_chain_rotations
 from ._model import LocomotionModel
 from .. import _checks
-from ._synthesis import check_speed, drive, euler_orders
+from .._statespace import StateSpace, simulate
+from ._block import affine
+from ._features import from_heading_frame, path_features, pelvis_rotation
+from ._gait import path_speed_turn
+from ._paths import heading_from_path
+from ._synthesis import _split_outputs, _with_one, chain_cascade, check_speed, drive, euler_orders
 
 #: Output kinds of `synthesize_batch`, cheapest first: the cascade's exp-maps as they come,
 #: unit quaternions (one sin/cos pair per joint), Euler angles in each joint's BVH order
@@ -50,11 +55,13 @@ class BatchSynthesis(eqx.Module):
       (``pelvis`` is the pelvis joint's position).
 
     ``orders`` is `euler_orders` of the model: the pelvis's, then each chain's joints'.
+    The arrays are JAX arrays on the devices after one call, NumPy arrays on the host
+    after a chunked run (``chunk`` smaller than the batch).
     """
 
-    full_paths: Float[Array, "batch time 3"]
-    pelvis: Array
-    chains: tuple[Array, ...]
+    full_paths: Float[Array | np.ndarray, "batch time 3"]
+    pelvis: Array | np.ndarray
+    chains: tuple[Array | np.ndarray, ...]
     output: str = eqx.field(static=True)
     orders: tuple = eqx.field(static=True)
 
@@ -151,10 +158,72 @@ def _ancestry(parents, j):
     return out
 
 
+def _ps_cascade(model: LocomotionModel, n_features: int) -> StateSpace:
+    r"""PS and the chain cascade as one linear system on [path features; 1].
+
+    The cascade's input is w = [PS output (3); path features; 1] and PS's output is
+    C_p x_p + D_p [features; 1], so with the cascade's B = [B_0, B_f] (PS columns, the
+    rest) the joint system is block lower-triangular,
+
+        A = [[A_p, 0], [B_0 C_p, A_c]],  B = [B_p; B_0 D_p + B_f],
+        C = [[C_p, 0], [D_0 C_p, C_c]],  D = [D_p; D_0 D_p + D_f],
+
+    with the PS output first. In the heading preset the legs and trunk take no PS input
+    (B_0 = 0), so the products are exact zeros and one scan gives what two gave.
+    """
+    cas = chain_cascade(model.chains, model.neck_columns, model.preset, 3 + n_features)
+    ps = model.ps.model
+    Bp, Dp = affine(model.ps)
+    n_p, n_c = ps.A.shape[0], cas.A.shape[0]
+    top = jnp.concatenate([ps.A, jnp.zeros((n_p, n_c), ps.A.dtype)], axis=1)
+    A = jnp.concatenate([top, jnp.concatenate([cas.B[:, :3] @ ps.C, cas.A], axis=1)], axis=0)
+    B = jnp.concatenate([Bp, cas.B[:, :3] @ Dp + cas.B[:, 3:]], axis=0)
+    top = jnp.concatenate([ps.C, jnp.zeros((ps.C.shape[0], n_c), ps.C.dtype)], axis=1)
+    C = jnp.concatenate([top, jnp.concatenate([cas.D[:, :3] @ ps.C, cas.C], axis=1)], axis=0)
+    D = jnp.concatenate([Dp, cas.D[:, :3] @ Dp + cas.D[:, 3:]], axis=0)
+    return StateSpace(A, B, C, D)
+
+
+def _drive(model: LocomotionModel, main, pelvis_quat: bool = False):
+    """`drive` of an artificial path -> (full path, pelvis rotations, five chain outputs).
+
+    In the heading preset PS is driven by the path features alone, as are the chains, so
+    PS and the cascade roll out as one system (`_ps_cascade`): one scan over time where
+    `drive` runs two. The paper's preset (PS on the absolute path, chains on the pelvis
+    exp-map) keeps `drive`. ``pelvis_quat`` (heading preset only) gives the pelvis
+    rotation as quaternion components (w, x, y, z), the heading's yaw composed with PS's
+    exp-map, ``q_yaw(psi) q(v)``, without the rotation matrices.
+    """
+    preset = model.preset
+    if preset.pelvis_frame != "heading":
+        assert not pelvis_quat
+        full, _, pelvis_R, outs = drive(model, main, None, model.fps)
+        return full, pelvis_R, outs
+    gait, fps = model.gait, model.fps
+    psi = heading_from_path(main)
+    speed, turn = path_speed_turn(main, psi, fps)
+    phase = gait.generate_phase(speed, fps)
+    full = main + from_heading_frame(gait.generate_zigzag(phase, speed), psi)
+    feats = path_features(preset, phase, speed, turn)
+    x0 = jnp.concatenate([model.ps.x0] + [b.x0 for b in model.chains])
+    y = simulate(_ps_cascade(model, feats.shape[1]), _with_one(feats), x0)
+    n_ps = model.ps.model.noutputs
+    if pelvis_quat:
+        w, x, yq, z = _rot._exp_parts(y[:, 0], y[:, 1], y[:, 2])
+        s, c = _rot._sin_cos(psi / 2)  # q_yaw = (c, 0, s, 0): about +y, as `yaw_matrix`
+        pelvis = (c * w - s * yq, c * x + s * z, c * yq + s * w, c * z - s * x)
+    else:
+        pelvis = pelvis_rotation(preset, y[:, :n_ps], psi)
+    return full, pelvis, _split_outputs(y[:, n_ps:], model.chains)
+
+
 def _one_path(model: LocomotionModel, main, kind: str, cleanup: bool):
     """One artificial path (T, 3) -> (full path, pelvis, five chains) in ``kind``."""
     orders = euler_orders(model)
-    full, _, pelvis_R, outs = drive(model, main, None, model.fps)
+    # exp-map and quaternion output of the pelvis straight from quaternions (no clean-up,
+    # which adjusts the pelvis as a matrix)
+    pelvis_quat = not cleanup and kind in ("expmap", "quat") and model.preset.pelvis_frame == "heading"
+    full, pelvis_R, outs = _drive(model, main, pelvis_quat)
     T = main.shape[0]
     v = [o.reshape(T, -1, 3) for o in outs]
     mats = [None] * len(v)  # chains known as matrices (the cleaned legs)
@@ -171,7 +240,13 @@ def _one_path(model: LocomotionModel, main, kind: str, cleanup: bool):
         R = tuple(m if m is not None else _from_expmap(x, "matrix", "") for m, x in zip(mats, v))
         pelvis, chains = _positions(model.skeleton, model.spec, full, pelvis_R, R)
         return full, pelvis, chains
-    pelvis = _from_matrix(pelvis_R, kind, orders[0])
+    if pelvis_quat:
+        w, x, y, z = pelvis_R
+        sign = jnp.where(w < 0, -1.0, 1.0)  # w >= 0, as `matrix_to_quat_wxyz`
+        q = _rot._stack_last((sign * w, sign * x, sign * y, sign * z))
+        pelvis = q if kind == "quat" else _rot._log(q)
+    else:
+        pelvis = _from_matrix(pelvis_R, kind, orders[0])
     chains = [None if m is None else _convert(m, kind, o, True) for m, o in zip(mats, orders[1:])]
     # the chains still exp-maps are converted as one array (their joints side by side):
     # one pass over the cascade's output, where five slices of it took twice as long
@@ -193,13 +268,20 @@ def _local_batch(model, paths, kind, cleanup, chunk):
 
     if chunk is None or chunk >= paths.shape[0]:
         return jax.vmap(one)(paths)
-    # lax.map vmaps `one` over `chunk` paths at a time (and the remainder once), so only
-    # one chunk's intermediates are live; the stacked outputs are the same arrays.
+    # lax.map vmaps `one` over `chunk` paths at a time, so only one chunk's intermediates
+    # are live, in buffers the call allocates once
     return jax.lax.map(one, paths, batch_size=chunk)
 
 
+def _cast(model, dtype):
+    return jax.tree_util.tree_map(lambda a: a.astype(dtype) if eqx.is_inexact_array(a) else a, model)
+
+
 @eqx.filter_jit
-def _batch_jit(model, paths, kind, cleanup, chunk, mesh):
+def _batch_jit(model, paths, kind, cleanup, mesh, dtype, chunk=None):
+    """One call on ``paths`` (already in ``dtype``), ``chunk`` paths per device at a time;
+    the model is cast inside, where the casts cost nothing at run time."""
+    model = _cast(model, dtype)
     if mesh is None:
         return _local_batch(model, paths, kind, cleanup, chunk)
     params, static = eqx.partition(model, eqx.is_array)
@@ -214,20 +296,26 @@ def _batch_jit(model, paths, kind, cleanup, chunk, mesh):
     )
 
 
+_CHECK_BLOCK = 256  # paths checked at a time: bounded float64 temporaries
+
+
 def _check_paths(model, paths: np.ndarray) -> None:
-    """`_checks.path` and `check_speed` for every path, vectorised; per path to name a bad one."""
+    """`_checks.path` and `check_speed` for every path, vectorised over blocks of paths
+    (float64, as `check_speed`); per path to name a bad one."""
     lo, hi = model.gait.allowed_speeds()
-    ok = paths.shape[1] >= 4 and bool(np.all(np.isfinite(paths)))
-    if ok:
-        v = np.linalg.norm(np.diff(paths[:, :, [0, 2]], axis=1), axis=2) * model.fps
-        ok = bool(v.min() >= lo and v.max() <= hi)
-    if ok:
-        return
-    for k, p in enumerate(paths):
-        try:
-            check_speed(model, _checks.path("", p))
-        except ValueError as e:
-            raise ValueError(f"paths[{k}]: {e}") from None
+    for s in range(0, paths.shape[0], _CHECK_BLOCK):
+        block = np.asarray(paths[s : s + _CHECK_BLOCK], np.float64)
+        ok = block.shape[1] >= 4 and bool(np.all(np.isfinite(block)))
+        if ok:
+            v = np.linalg.norm(np.diff(block[:, :, [0, 2]], axis=1), axis=2) * model.fps
+            ok = bool(v.min() >= lo and v.max() <= hi)
+        if ok:
+            continue
+        for k, p in enumerate(block):
+            try:
+                check_speed(model, _checks.path("", p))
+            except ValueError as e:
+                raise ValueError(f"paths[{s + k}]: {e}") from None
 
 
 def _mesh(devices) -> Mesh | None:
@@ -253,8 +341,8 @@ def synthesize_batch(
 ) -> BatchSynthesis:
     """Many characters at once: artificial paths (batch, time, 3) in metres -> a `BatchSynthesis`.
 
-    One jit-compiled call rolls out the gait generator, PS and the five chains for every
-    path (as `synthesize` with ``real=False``), holds planted feet in place (``cleanup``,
+    One jit-compiled call rolls out the gait generator, PS and the five chains (one
+    linear system, `_ps_cascade`) for every path (as `synthesize` with ``real=False``), holds planted feet in place (``cleanup``,
     the same clean-up as `synthesize`, run on the legs inside the call) and converts each
     rotation once into ``output`` (see `OUTPUT_KINDS` and `BatchSynthesis`): choose the
     kind you use, the conversions are most of the cost. Runs in ``dtype`` (float32 by
@@ -262,16 +350,19 @@ def synthesize_batch(
     accurate to 3e-7 rad).
 
     ``chunk`` (paths per chunk and device, default: all) bounds peak memory: the batch is
-    processed ``chunk`` paths at a time (``lax.map`` over vmapped chunks) inside the same
-    call, with the same results. XLA's temporaries take about 3.5 KiB per live float32
-    character-frame (measured), and the Euler output 288 B per character-frame, so use
-    e.g. ``chunk=128`` for thousands of paths (8192 paths of 10 s: 4.5 GiB peak RSS, of
-    which 2.6 GiB are the output).
+    processed ``chunk`` paths (per device) at a time, `_CHUNKS_PER_CALL` chunks per call
+    of one compiled program (``lax.map`` inside the call; the last chunk padded with
+    copies of its last path), and each call's result is copied into host (NumPy) arrays
+    allocated once for the whole batch while the next call computes; the results equal
+    those of one call. Besides that output (Euler angles: 288 B per character-frame),
+    one chunk's XLA temporaries (about 1.2 KiB per float32 character-frame without the
+    clean-up, 3.5 KiB with it) and two calls' results are live, so use e.g.
+    ``chunk=128`` for thousands of paths.
 
     ``devices`` (default: every local device, ``jax.local_devices()``) runs data-parallel:
     the batch axis of a one-axis ``Mesh`` named ``"batch"`` (pass one, or a device list)
     is sharded, each device synthesises its paths (``jax.shard_map``; no communication),
-    and the results stay sharded on the devices. A batch that is not a multiple of the
+    and the results of one call stay sharded on the devices. A batch that is not a multiple of the
     device count is padded with copies of its last path and the padding dropped. In a
     ``jax.distributed`` run, pass each process's own slice (`distributed_shard`).
 
@@ -281,25 +372,85 @@ def synthesize_batch(
     kind = _check_output(output)
     if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
         raise ValueError(f"chunk must be a positive int (paths per chunk) or None, got {chunk!r}")
-    shape = tuple(np.shape(paths))
+    if not isinstance(paths, (np.ndarray, jax.Array)):
+        paths = np.asarray(paths)
+    shape = tuple(paths.shape)
     if len(shape) != 3 or shape[2] != 3:
         raise ValueError(f"paths must have shape (batch, time, 3), got {shape}")
     if shape[0] < 1:
         raise ValueError("paths must hold at least one path")
-    _check_paths(model, np.asarray(paths, np.float64))
+    _check_paths(model, paths)
     mesh = _mesh(devices)
-    cast = jax.tree_util.tree_map(lambda a: a.astype(dtype) if eqx.is_inexact_array(a) else a, model)
-    x = jnp.asarray(paths, dtype)
-    B = shape[0]
-    if mesh is not None:
-        pad = -B % mesh.size
-        if pad:
-            x = jnp.concatenate([x, jnp.broadcast_to(x[-1:], (pad,) + x.shape[1:])], axis=0)
-        x = jax.device_put(x, NamedSharding(mesh, P("batch")))
-    full, pelvis, chains = _batch_jit(cast, x, kind, bool(cleanup), chunk, mesh)
-    if mesh is not None and x.shape[0] != B:
-        full, pelvis, chains = jax.tree_util.tree_map(lambda a: a[:B], (full, pelvis, chains))
-    return BatchSynthesis(full, pelvis, tuple(chains), kind, euler_orders(model))
+    orders = euler_orders(model)
+    B, n_dev = shape[0], 1 if mesh is None else mesh.size
+    step = None if chunk is None else chunk * n_dev
+    if step is None or step >= B:
+        full, pelvis, chains = _run(model, paths, kind, bool(cleanup), mesh, dtype, B)
+        return BatchSynthesis(full, pelvis, tuple(chains), kind, orders)
+    return _streamed(model, paths, kind, bool(cleanup), mesh, dtype, chunk, orders)
+
+
+def _put(x, mesh, dtype, n: int):
+    """Paths (n or fewer) -> the device input of one call: in ``dtype``, padded to ``n``
+    paths with copies of the last one, sharded over ``mesh``."""
+    x = np.asarray(x, dtype) if isinstance(x, np.ndarray) else jnp.asarray(x, dtype)
+    pad = n - x.shape[0]
+    if pad:
+        xp = np if isinstance(x, np.ndarray) else jnp
+        x = xp.concatenate([x, xp.broadcast_to(x[-1:], (pad,) + x.shape[1:])], axis=0)
+    if mesh is None:
+        return jnp.asarray(x)
+    return jax.device_put(x, NamedSharding(mesh, P("batch")))
+
+
+def _run(model, paths, kind, cleanup, mesh, dtype, B):
+    """The whole batch in one call; on a mesh, padded to a multiple of its size."""
+    n = B if mesh is None else B + (-B % mesh.size)
+    out = _batch_jit(model, _put(paths, mesh, dtype, n), kind, cleanup, mesh, dtype)
+    if n != B:
+        out = jax.tree_util.tree_map(lambda a: a[:B], out)
+    return out
+
+
+#: Chunks per call of a streamed batch: XLA's CPU runtime allocates a call's temporaries
+#: afresh (page faults on first touch), so a call runs more than one chunk (``lax.map``)
+#: in the same buffers; two calls' results are live at most, beside the host output
+#: (8192 paths of 10 s, Euler output, chunks of 128: peak RSS 3.48 GiB at one chunk per
+#: call, 3.57 at two, 4.31 at four; measured).
+_CHUNKS_PER_CALL = 2
+
+
+def _streamed(model, paths, kind, cleanup, mesh, dtype, chunk, orders) -> BatchSynthesis:
+    """The batch in calls of `_CHUNKS_PER_CALL` chunks, copied into host arrays allocated once.
+
+    Calls are dispatched asynchronously: call k + 1 is computing while call k's result
+    is copied out and its device buffers released, so at most two calls' results and one
+    chunk's temporaries are live besides the host output. The last call holds the
+    remaining chunks, the last of them padded with copies of its last path.
+    """
+    B = paths.shape[0]
+    step = chunk * (1 if mesh is None else mesh.size)  # paths per chunk, all devices
+    per_call = step * _CHUNKS_PER_CALL
+    host = pending = None
+    for s in range(0, B, per_call):
+        n = min(per_call, -(-(B - s) // step) * step)
+        x = _put(paths[s : s + n], mesh, dtype, n)
+        out = _batch_jit(model, x, kind, cleanup, mesh, dtype, chunk)
+        if host is None:  # shapes and dtypes are known before the values
+            host = jax.tree_util.tree_map(lambda a: np.empty((B,) + a.shape[1:], a.dtype), out)
+        if pending is not None:
+            _copy_out(host, *pending)
+        pending = (s, out)
+    _copy_out(host, *pending)
+    full, pelvis, chains = host
+    return BatchSynthesis(full, pelvis, tuple(chains), kind, orders)
+
+
+def _copy_out(host, start, out) -> None:
+    for dst, src in zip(jax.tree_util.tree_leaves(host), jax.tree_util.tree_leaves(out)):
+        n = min(src.shape[0], dst.shape[0] - start)
+        dst[start : start + n] = np.asarray(src)[:n]
+        src.delete()
 
 
 def distributed_shard(n: int) -> slice:
