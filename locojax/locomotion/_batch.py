@@ -355,9 +355,10 @@ def synthesize_batch(
     copies of its last path), and each call's result is copied into host (NumPy) arrays
     allocated once for the whole batch while the next call computes; the results equal
     those of one call. Besides that output (Euler angles: 288 B per character-frame),
-    one chunk's XLA temporaries (about 1.2 KiB per float32 character-frame without the
-    clean-up, 3.5 KiB with it) and two calls' results are live, so use e.g.
-    ``chunk=128`` for thousands of paths.
+    one chunk's XLA temporaries (about 1.1 KiB per float32 character-frame without the
+    clean-up, 1.8 KiB with it) and two calls' results are live, so use e.g.
+    ``chunk=64`` for thousands of paths (8192 paths of 10 s, Euler output, clean-up on:
+    peak resident memory 3.8 GiB, of which the output is 2.6 GiB; measured).
 
     ``devices`` (default: every local device, ``jax.local_devices()``) runs data-parallel:
     the batch axis of a one-axis ``Mesh`` named ``"batch"`` (pass one, or a device list)
