@@ -9,9 +9,9 @@ straight-walk tilt taken off. Then the same for a model (``--model``, default th
 pretrained one) on a 1.2 m/s line and on the S-curve of ``benchmarks/gait.py``, as
 given and with its straight-walk tilt removed by `locojax.locomotion.make_upright` (what
 ``identify_locomotion(upright=True)`` and ``locojax identify --upright`` do): the trunk's
-constant output (the mean exp-map of its first joint, lowerback) turned about the
-joint's z axis by the angle that makes the model's straight walk at its training speed
-upright (the other joints and every dynamic response untouched); for a model that is
+first joint (lowerback) turned about its z axis by a constant and a static gain on the
+speed input that make the model's straight walk upright at every speed (the other joints
+and the other dynamic responses untouched); for a model that is
 upright already (``model.upright``, the shipped one) the pair is that model with its
 correction undone (as identified) and the model itself. Then, for both, the straight-walk
 tilt and the S-curve's lean into each turn at 0.8-1.6 m/s. ``--save PATH`` writes the
