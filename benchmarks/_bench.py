@@ -42,6 +42,18 @@ def pin(cores: str):
     return sorted(os.sched_getaffinity(0))
 
 
+def pin_threads(cpus) -> None:
+    """Set the CPU affinity of every thread of this process (and so of the threads they
+    start) to ``cpus``. XLA's CPU runtime runs independent parts of one device's program
+    on a thread pool, so a "one device" call can keep both cores of this machine busy;
+    pinning its threads to one core makes it one device on one core."""
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setaffinity(int(tid), set(cpus))
+        except (ProcessLookupError, PermissionError):  # a thread that ended meanwhile
+            pass
+
+
 def versions(names):
     import importlib.metadata as md
 

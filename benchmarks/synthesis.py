@@ -16,19 +16,25 @@ ratio is taken within one run on the same load.
 
 Tables, in one run:
 
-1. Output kinds at ``--kinds-batch`` paths on one device, with and without the clean-up:
-   char-frames/s and the ratio to the bare rollout.
-2. Euler output with the clean-up at each of ``--batches``, on one and on all
-   ``--devices`` (forced host devices on a CPU: ``--xla_force_host_platform_device_count``,
-   set here before JAX starts), with the bare rollout at each size.
+1. Output kinds at ``--kinds-batch`` paths, one device on one core, with and without the
+   clean-up, in one call and streamed in chunks of ``--chunk`` paths: char-frames/s and the
+   ratio to the bare rollout (the same chunks) on the same core.
+2. Euler output with the clean-up at each of ``--batches``: one device on one core, one
+   device free to use every core, and ``--devices`` devices (forced host devices on a CPU:
+   ``--xla_force_host_platform_device_count``, set here before JAX starts) on every core,
+   with the bare rollout at each size.
 3. Memory: XLA's compiled temporary buffers per character-frame of one call (with and
    without the clean-up), and the peak RSS (VmHWM) of a fresh process that makes
    ``--memory-batch`` paths and synthesises them chunked, with and without the clean-up.
 
 Threads: the process is pinned with ``os.sched_setaffinity`` to ``--cores`` (default: all
 CPUs) before numpy and jax start, and XLA's Eigen pool is off
-(``--xla_cpu_multi_thread_eigen=false``), so one device runs on one core and two forced
-devices on two.
+(``--xla_cpu_multi_thread_eigen=false``). That does not make one device one core: XLA's
+CPU runtime runs independent parts of a device's program on its own thread pool (one
+device kept 1.6 of this machine's two cores busy, measured), so the rows that say "one
+core" pin every thread of the process to the first CPU around each call
+(`_bench.pin_threads`), and every row reports the CPUs it kept busy (CPU seconds per wall
+second of its warm runs).
 
     python benchmarks/synthesis.py [--batches 1 64 1024 8192] [--kinds-batch 1024] [--devices 2]
 
@@ -43,6 +49,8 @@ import sys
 import _bench
 
 CORES = _bench.pin(_bench.cores_arg("all"))
+ALL_CPUS = tuple(CORES)
+ONE_CPU = ALL_CPUS[:1]
 
 
 def _flag_arg(name, default):
@@ -100,25 +108,37 @@ def bare_fn(model, chunk):
     return run, cas.ninputs
 
 
-def timed(fns: dict, repeats: int, budget: float) -> dict:
-    """First call and warm runs of each zero-argument callable, warm runs interleaved."""
+def timed(fns: dict, repeats: int, budget: float, cpus: dict | None = None) -> dict:
+    """First call and warm runs of each zero-argument callable, warm runs interleaved.
+
+    ``cpus`` (name -> CPU ids) pins every thread of the process to those CPUs around each
+    call of that callable (`_bench.pin_threads`); the others run on ``ALL_CPUS``. Returns
+    name -> (first call s, warm median s, warm runs, CPU s per wall s of the warm runs).
+    """
+    cpus = cpus or {}
     first = {}
     for k, f in fns.items():
+        _bench.pin_threads(cpus.get(k, ALL_CPUS))
         t0 = time.perf_counter()
         jax.block_until_ready(f())
         first[k] = time.perf_counter() - t0
     warm = {k: [] for k in fns}
+    busy = {k: [] for k in fns}
     start = time.perf_counter()
     while min(len(v) for v in warm.values()) < repeats and (
         min(len(v) for v in warm.values()) < 2 or time.perf_counter() - start < budget
     ):
         for k, f in fns.items():
-            t0 = time.perf_counter()
+            _bench.pin_threads(cpus.get(k, ALL_CPUS))
+            t0, c0 = time.perf_counter(), time.process_time()
             out = f()
             jax.block_until_ready(out)
-            warm[k].append(time.perf_counter() - t0)
+            wall = time.perf_counter() - t0
+            warm[k].append(wall)
+            busy[k].append((time.process_time() - c0) / wall)
             del out
-    return {k: (first[k], statistics.median(warm[k]), len(warm[k])) for k in fns}
+    _bench.pin_threads(ALL_CPUS)
+    return {k: (first[k], statistics.median(warm[k]), len(warm[k]), statistics.median(busy[k])) for k in fns}
 
 
 def temp_bytes(model, paths, kind, cleanup) -> tuple[int, int]:
@@ -194,39 +214,57 @@ def main(argv=None):
     def chunk_for(B, n_dev=1):
         return args.chunk if B > args.chunk * n_dev else None
 
-    # -- table 1: output kinds
+    # -- table 1: output kinds, in one call and streamed in chunks
     B = args.kinds_batch
-    sel, chunk = jnp.asarray(pick(B), jnp.float32), chunk_for(B)
-    bare, width = bare_fn(model, chunk)
-    w = jnp.asarray(rng.standard_normal((B, T, width)), jnp.float32)
-    fns = {"bare": lambda: bare(w)}
+    sel = jnp.asarray(pick(B), jnp.float32)
+    modes = {"call": None, "streamed": chunk_for(B)} if chunk_for(B) else {"call": None}
+    fns = {}
+    for mode, chunk in modes.items():
+        bare, width = bare_fn(model, chunk)
+        w = jnp.asarray(rng.standard_normal((B, T, width)), jnp.float32)
+        fns[("bare", mode)] = lambda bare=bare, w=w: bare(w)
     for cleanup in (False, True):
         for kind in OUTPUT_KINDS:
-            fns[(kind, cleanup)] = lambda k=kind, c=cleanup: synthesize_batch(
-                model, sel, output=k, cleanup=c, chunk=chunk, devices=devs[:1]
-            )
-    res = timed(fns, args.repeats, args.budget)
-    bare_rate = B * T / res["bare"][1]
-    print(f"\n## 1. Output kinds, batch {B} x {T} frames, one device, chunk {chunk or '-'} "
-          "(char-frames/s; warm medians, interleaved)\n")
-    print("| output | clean-up | compile s | warm s (runs) | char-frames/s | / bare rollout |")
-    print("|---|---|---|---|---|---|")
-    f, m, n = res["bare"]
-    print(f"| bare cascade rollout | - | {max(f - m, 0):.1f} | {m:.3g} ({n}) | {fmt(bare_rate)} | 1.00 |")
+            for mode, chunk in modes.items():
+                fns[(kind, cleanup, mode)] = lambda k=kind, c=cleanup, ch=chunk: synthesize_batch(
+                    model, sel, output=k, cleanup=c, chunk=ch, devices=devs[:1]
+                )
+    res = timed(fns, args.repeats, args.budget, {k: ONE_CPU for k in fns})
+    bare_rate = {mode: B * T / res[("bare", mode)][1] for mode in modes}
+    print(f"\n## 1. Output kinds, batch {B} x {T} frames, one device on one core (CPU {ONE_CPU[0]}): one call "
+          "(output left on the device, as the bare rollout's)"
+          + (f" and streamed, chunks of {modes['streamed']} into host arrays (the bare rollout: the same chunks in "
+             "one call)" if "streamed" in modes else "")
+          + " (char-frames/s; warm medians, interleaved; CPUs busy: CPU seconds per wall second)\n")
+    cols = "| output | clean-up | one call: compile s | warm s (runs) | CPUs busy | char-frames/s | / bare rollout |"
+    if "streamed" in modes:
+        cols += " streamed: warm s | char-frames/s | / bare rollout (chunked) |"
+    print(cols)
+    print("|---" * (cols.count("|") - 1) + "|")
+
+    def cells(res, key):
+        f, m, n, u = res[key[:-1] + ("call",)]
+        rate = B * T / m
+        row = f" {max(f - m, 0):.1f} | {m:.3g} ({n}) | {u:.2f} | {fmt(rate)} | {rate / bare_rate['call']:.2f} |"
+        if "streamed" in modes:
+            m = res[key[:-1] + ("streamed",)][1]
+            row += f" {m:.3g} | {fmt(B * T / m)} | {B * T / m / bare_rate['streamed']:.2f} |"
+        return row
+
+    print("| bare cascade rollout | - |" + cells(res, ("bare", "call")))
     for cleanup in (False, True):
         for kind in OUTPUT_KINDS:
-            f, m, n = res[(kind, cleanup)]
-            rate = B * T / m
-            print(f"| {kind} | {'yes' if cleanup else 'no'} | {max(f - m, 0):.1f} | {m:.3g} ({n}) | {fmt(rate)} | "
-                  f"{rate / bare_rate:.2f} |", flush=True)
+            print(f"| {kind} | {'yes' if cleanup else 'no'} |" + cells(res, (kind, cleanup, "call")), flush=True)
     del fns, res
 
     # -- table 2: batch sizes, one and all devices
-    nd = len(devs)
-    print(f"\n## 2. Euler angles (BVH orders) with the clean-up, {T} frames per path: one device against {nd} "
-          "(char-frames/s; warm medians, interleaved)\n")
-    cols = "| batch | chunk per device | bare rollout char-frames/s | 1 device compile s | 1 device char-frames/s | / bare |"
-    cols += f" {nd} devices compile s | {nd} devices char-frames/s | {nd} / 1 devices |"
+    nd, nc = len(devs), len(ALL_CPUS)
+    print(f"\n## 2. Euler angles (BVH orders) with the clean-up, {T} frames per path: one device on one core, "
+          f"one device on all {nc} cores, {nd} devices on {nc} cores (char-frames/s; warm medians, interleaved; "
+          "CPUs busy: CPU seconds per wall second)\n")
+    cols = ("| batch | chunk per device | bare rollout, 1 core | 1 device, 1 core: compile s | char-frames/s | / bare |"
+            f" 1 device, {nc} cores | CPUs busy | {nd} devices, {nc} cores: compile s | char-frames/s | CPUs busy |"
+            f" {nd} dev / 1 dev on 1 core | {nd} dev / 1 dev on {nc} cores |")
     print(cols)
     print("|---" * (cols.count("|") - 1) + "|")
     for B in args.batches:
@@ -234,20 +272,22 @@ def main(argv=None):
         c1, cn = chunk_for(B), chunk_for(B, nd)
         bare, width = bare_fn(model, c1)
         w = jnp.asarray(rng.standard_normal((B, T, width)), jnp.float32)
-        fns = {
-            "bare": lambda: bare(w),
-            "one": lambda: synthesize_batch(model, sel, chunk=c1, devices=devs[:1]),
-        }
+
+        def one(sel=sel, c1=c1):
+            return synthesize_batch(model, sel, chunk=c1, devices=devs[:1])
+
+        fns = {"bare": lambda: bare(w), "one": one, "one_all": one}
         if nd > 1 and B >= nd:
             fns["all"] = lambda: synthesize_batch(model, sel, chunk=cn, devices=devs)
-        res = timed(fns, args.repeats, args.budget)
-        rb, (f1, m1, _) = B * T / res["bare"][1], res["one"]
-        row = f"| {B} | {c1 or '-'} | {fmt(rb)} | {max(f1 - m1, 0):.1f} | {fmt(B * T / m1)} | {B * T / m1 / rb:.2f} |"
+        res = timed(fns, args.repeats, args.budget, {"bare": ONE_CPU, "one": ONE_CPU})
+        rb, (f1, m1, _, _), (_, m1a, _, u1a) = B * T / res["bare"][1], res["one"], res["one_all"]
+        row = (f"| {B} | {c1 or '-'} | {fmt(rb)} | {max(f1 - m1, 0):.1f} | {fmt(B * T / m1)} | {B * T / m1 / rb:.2f} |"
+               f" {fmt(B * T / m1a)} | {u1a:.2f} |")
         if "all" in res:
-            fa, ma, _ = res["all"]
-            row += f" {max(fa - ma, 0):.1f} | {fmt(B * T / ma)} | {m1 / ma:.2f}x |"
+            fa, ma, _, ua = res["all"]
+            row += f" {max(fa - ma, 0):.1f} | {fmt(B * T / ma)} | {ua:.2f} | {m1 / ma:.2f}x | {m1a / ma:.2f}x |"
         else:
-            row += " - | - | - |"
+            row += " - | - | - | - | - |"
         print(row + f" peak RSS so far {_bench.rss_gib():.2f} GiB", flush=True)
         del fns, res
 

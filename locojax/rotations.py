@@ -261,14 +261,20 @@ def _canonical(q: _Array) -> _Array:
     return xp.where(q[..., :1] < 0, -q, q)
 
 
-def _stack_last(parts) -> _Array:
-    """``stack(parts, axis=-1)``, built along axis 0 and moved last.
+def _stack_last(parts, fused: bool = False) -> _Array:
+    """``stack(parts, axis=-1)``, built along axis 0 and moved last (unless ``fused``).
 
-    XLA's CPU backend vectorises along the minor axis: a fused stack onto a minor axis of
-    3 or 4 ran about 3x slower than this (measured, 12 against 4 ns per vector), and the
-    elementwise maths before it is best done on the separate components ("parts").
+    XLA's CPU backend vectorises along the minor axis: a stack onto a minor axis of 3 or
+    4 of parts computed in separate kernels ran about 2x slower than this (measured,
+    float32 quaternions 38 against 18 ns a vector), and the elementwise maths before it
+    is best done on the separate components ("parts"). ``fused``: the parts are one
+    expression of shared terms that XLA fuses into one kernel (the Euler angles); stacked
+    directly, that kernel evaluates one vector's components together (79 against 104 ns
+    a vector, measured).
     """
     xp = _xp(*parts)
+    if fused:
+        return xp.stack(parts, axis=-1)
     return xp.moveaxis(xp.stack(parts, axis=0), 0, -1)
 
 
@@ -279,18 +285,31 @@ def _stack_matrix(parts) -> _Array:
     return xp.moveaxis(M.reshape((3, 3) + M.shape[1:]), (0, 1), (-2, -1))
 
 
-def _exp_parts(x: _Array, y: _Array, z: _Array) -> tuple[_Array, _Array, _Array, _Array]:
-    """`_exp` on the components of ``v``: (w, x, y, z) of the quaternion."""
+def _exp_parts(x: _Array, y: _Array, z: _Array, fused: bool = False) -> tuple[_Array, _Array, _Array, _Array]:
+    """`_exp` on the components of ``v``: (w, x, y, z) of the quaternion.
+
+    ``fused``: 1/theta by `_rsqrt`, so that XLA fuses the quaternion into the kernel of a
+    consumer that is itself one fused expression (`_q2e_parts`; measured 1.4x faster
+    Euler angles in float32). Consumers of several kernels (`_q2m_parts`: nine entries)
+    run faster on the quaternion that a square root and a division materialise once.
+    """
     xp = _xp(x)
     theta2 = x * x + y * y + z * z
     small = theta2 < _SMALL_SQ
     # double-where: the exact branch sees theta = 1 in the small-angle region so
     # sin(theta/2)/theta (0/0 at theta = 0) and sqrt'(0) never enter the gradient.
-    th = xp.sqrt(xp.where(small, 1.0, theta2))
-    sin_h, cos_h = _sin_cos(th / 2)
+    t2 = xp.where(small, 1.0, theta2)
+    if fused:
+        inv = _rsqrt(t2)  # 1 / theta
+        sin_h, cos_h = _sin_cos(t2 * inv / 2)
+        k = sin_h * inv
+    else:
+        th = xp.sqrt(t2)
+        sin_h, cos_h = _sin_cos(th / 2)
+        k = sin_h / th
     w = xp.where(small, 1 - theta2 / 8 + theta2 * theta2 / 384, cos_h)
     # sin(theta/2)/theta = 1/2 - theta^2/48 + theta^4/3840 - ...
-    k = xp.where(small, 0.5 - theta2 / 48 + theta2 * theta2 / 3840, sin_h / th)
+    k = xp.where(small, 0.5 - theta2 / 48 + theta2 * theta2 / 3840, k)
     return w, k * x, k * y, k * z
 
 
@@ -330,6 +349,53 @@ def _log(q: _Array) -> _Array:
     return k[..., None] * qv
 
 
+# float32 1/d and 1/sqrt(d) (d > 0) by integer first guesses refined with three Newton
+# steps, relative error below 1.5e-7 (measured over 1e-9 .. 1e9): only multiplications and
+# additions, which XLA fuses with their neighbours. A division or square root is an
+# expensive op to XLA's fusion pass, so every value it feeds ends a fused kernel, and a
+# conversion with several of them ran as 16-19 kernels, each recomputing the quaternion.
+_RECIP_MAGIC, _RSQRT_MAGIC = 0x7EF311C3, 0x5F375A86
+
+
+@jax.custom_jvp
+def _recip32(d: Array) -> Array:
+    r = jax.lax.bitcast_convert_type(jnp.int32(_RECIP_MAGIC) - jax.lax.bitcast_convert_type(d, jnp.int32), d.dtype)
+    for _ in range(3):
+        r = r * (2.0 - d * r)
+    return r
+
+
+@_recip32.defjvp
+def _recip32_jvp(primals, tangents):
+    r = _recip32(primals[0])
+    return r, -r * r * tangents[0]
+
+
+@jax.custom_jvp
+def _rsqrt32(d: Array) -> Array:
+    i = jax.lax.bitcast_convert_type(d, jnp.int32)
+    r = jax.lax.bitcast_convert_type(jnp.int32(_RSQRT_MAGIC) - (i >> 1), d.dtype)
+    for _ in range(3):
+        r = r * (1.5 - 0.5 * d * r * r)
+    return r
+
+
+@_rsqrt32.defjvp
+def _rsqrt32_jvp(primals, tangents):
+    r = _rsqrt32(primals[0])
+    return r, -0.5 * r * r * r * tangents[0]
+
+
+def _recip(d: _Array) -> _Array:
+    """1 / d for d > 0; for float32 JAX arrays `_recip32`."""
+    return _recip32(d) if _xp(d) is jnp and d.dtype == jnp.float32 else 1.0 / d
+
+
+def _rsqrt(d: _Array) -> _Array:
+    """1 / sqrt(d) for d > 0; for float32 JAX arrays `_rsqrt32`."""
+    return _rsqrt32(d) if _xp(d) is jnp and d.dtype == jnp.float32 else 1.0 / _xp(d).sqrt(d)
+
+
 # atan (Cephes atanf): on |t| <= tan(pi/8), atan t = t + t z P(z), z = t^2, with a relative
 # error below 2e-7; larger ratios are reduced by atan t = pi/4 + atan((t - 1)/(t + 1)).
 _ATAN_P = (8.05374449538e-2, -1.38776856032e-1, 1.99777106478e-1, -3.33329491539e-1)
@@ -341,10 +407,11 @@ def _atan2(y: _Array, x: _Array) -> _Array:
 
     XLA's CPU atan2 is a scalar library call (about 30 ns an element, measured, against
     12 for sin and 1.5 for sqrt), and batch synthesis takes three per joint and frame. The
-    float32 branch folds the octant reduction into one division, (min - max) / (min + max)
-    above tan(pi/8), and evaluates Cephes' atanf polynomial: absolute error below 3e-7 rad
-    (float32 resolution near pi is 2.4e-7). Differentiable; at (0, 0) it returns 0 with a
-    finite gradient. Other dtypes keep the library function (float64 accuracy).
+    float32 branch folds the octant reduction into one quotient, (min - max) / (min + max)
+    above tan(pi/8), takes it with `_recip` and evaluates Cephes' atanf polynomial:
+    absolute error below 3e-7 rad (float32 resolution near pi is 2.4e-7). Differentiable;
+    at (0, 0) it returns 0 with a finite gradient. Other dtypes keep the library function
+    (float64 accuracy).
     """
     xp = _xp(y)
     if y.dtype != xp.float32:
@@ -354,7 +421,7 @@ def _atan2(y: _Array, x: _Array) -> _Array:
     big = lo > _TAN_PI_8 * hi
     num = xp.where(big, lo - hi, lo)
     den = xp.where(big, lo + hi, hi)
-    t = num / xp.where(den > 0, den, 1.0)
+    t = num * _recip(xp.where(den > 0, den, 1.0))
     z = t * t
     p0, p1, p2, p3 = _ATAN_P
     r = t + t * z * (((p0 * z + p1) * z + p2) * z + p3)
@@ -394,13 +461,6 @@ def _sin_cos(x: _Array) -> tuple[_Array, _Array]:
     return 2 * sh * ch, xp.where(z < (math.pi / 4) ** 2, 1 - 2 * sh * sh, 2 * ch * ch - 1)
 
 
-def _wrap_pi(a: _Array) -> _Array:
-    """a in (-2 pi, 2 pi] to [-pi, pi]."""
-    xp = _xp(a)
-    two_pi = 2 * math.pi
-    return xp.where(a > math.pi, a - two_pi, xp.where(a < -math.pi, a + two_pi, a))
-
-
 def _q2e(q: _Array, axes: tuple[int, int, int]) -> _Array:
     r"""Quaternion (wxyz, any non-zero scale) to intrinsic Euler angles (a, b, c) in rad.
 
@@ -410,16 +470,19 @@ def _q2e(q: _Array, axes: tuple[int, int, int]) -> _Array:
     extrinsic sequence (k, j, i) with the angles reversed. For that sequence (e1, e2, e3)
     with permutation sign ``s``, the quaternion is permuted to
 
-        a' = w - q_e2,  b' = q_e1 + s q_e3,  c' = q_e2 + w,  d' = s q_e3 - q_e1,
+        z1 = (w - q_e2) + i (q_e1 + s q_e3),  z2 = (q_e2 + w) + i (s q_e3 - q_e1),
 
-    whose two halves give the middle angle, 2 atan2(|(c', d')|, |(a', b')|) - pi/2, here
-    as atan2(|cd|^2 - |ab|^2, 2 |ab| |cd|) (one sqrt, cos b >= 0 by construction), and
-    the half sum and half difference of the outer angles, atan2(b', a') and atan2(d', c').
-    At gimbal lock (cos b <= 64 eps, as `matrix_to_euler`) one of the two is undefined
-    and the last angle c is set to 0, the split `matrix_to_euler` documents. Scale-free:
-    the quaternion need not be normalised.
+    whose moduli give the middle angle, 2 atan2(|z2|, |z1|) - pi/2, here as
+    atan2(|z2|^2 - |z1|^2, 2 |z1| |z2|) (one sqrt, cos b >= 0 by construction), and whose
+    arguments are the half sum and half difference of the outer angles: the first angle
+    is ``s arg(z1 z2)`` and the last ``arg(z1 conj(z2))``, one atan2 each (the sum of two
+    arguments as the argument of a product, so each angle is one expression of the
+    quaternion and XLA fuses each into one kernel). At gimbal lock (cos b <= 64 eps, as
+    `matrix_to_euler`) one of z1, z2 vanishes and the last angle c is set to 0, the split
+    `matrix_to_euler` documents: the first is then ``2 s arg`` of the other, ``s arg(z^2)``.
+    Scale-free: the quaternion need not be normalised.
     """
-    return _stack_last(_q2e_parts(q[..., 0], q[..., 1], q[..., 2], q[..., 3], axes))
+    return _stack_last(_q2e_parts(q[..., 0], q[..., 1], q[..., 2], q[..., 3], axes), fused=True)
 
 
 def _q2e_parts(w: _Array, qx: _Array, qy: _Array, qz: _Array, axes: tuple[int, int, int]) -> tuple[_Array, _Array, _Array]:
@@ -430,23 +493,25 @@ def _q2e_parts(w: _Array, qx: _Array, qy: _Array, qz: _Array, axes: tuple[int, i
     s = float((e1 - e2) * (e2 - e3) * (e3 - e1) // 2)
     comps = (w, qx, qy, qz)
     q1, q2, q3 = comps[1 + e1], comps[1 + e2], comps[1 + e3]
-    a_, b_, c_, d_ = w - q2, q1 + s * q3, q2 + w, s * q3 - q1
+    a_, b_, c_, d_ = w - q2, q1 + s * q3, q2 + w, s * q3 - q1  # z1 = a + ib, z2 = c + id
     ab2, cd2 = a_ * a_ + b_ * b_, c_ * c_ + d_ * d_
     p2 = ab2 * cd2
     pos = p2 > 0
     # double-where: sqrt's derivative is infinite at 0 (exactly at gimbal lock)
-    prod = xp.where(pos, xp.sqrt(xp.where(pos, p2, 1.0)), 0.0)
+    p2s = xp.where(pos, p2, 1.0)
+    prod = xp.where(pos, p2s * _rsqrt(p2s), 0.0)  # |z1| |z2|
     mid = _atan2(cd2 - ab2, 2 * prod)
-    # atan2(0, 0) has a NaN gradient: feed (0, 1) where a half angle is undefined
-    ab0, cd0 = ab2 == 0, cd2 == 0
-    half_sum = _atan2(b_, xp.where(ab0, 1.0, a_))
-    half_diff = _atan2(d_, xp.where(cd0, 1.0, c_))
-    total = ab2 + cd2
-    gimbal = 2 * prod <= 64 * xp.finfo(w.dtype).eps * total
-    up = cd2 > ab2  # b = +pi/2 side: only the half difference is defined
-    first = xp.where(gimbal, 2 * xp.where(up, half_diff, half_sum), half_sum + half_diff)
-    last = xp.where(gimbal, 0.0, half_sum - half_diff)
-    return _wrap_pi(s * first), mid, _wrap_pi(last)
+    gimbal = 2 * prod <= 64 * xp.finfo(w.dtype).eps * (ab2 + cd2)
+    up = cd2 > ab2  # b = +pi/2 side: z1 vanishes
+    # z1 z2, or at gimbal lock the square of the one that does not vanish
+    fy = xp.where(gimbal, xp.where(up, 2 * c_ * d_, 2 * a_ * b_), b_ * c_ + a_ * d_)
+    fx = xp.where(gimbal, xp.where(up, c_ * c_ - d_ * d_, a_ * a_ - b_ * b_), a_ * c_ - b_ * d_)
+    # atan2(0, 0) has a NaN gradient: feed (0, 1) where an angle is undefined (q = 0, or
+    # the last angle at gimbal lock, where it is set to 0)
+    zero = (fx == 0) & (fy == 0)
+    first = _atan2(s * fy, xp.where(zero, 1.0, fx))
+    last = xp.where(gimbal, 0.0, _atan2(b_ * c_ - a_ * d_, xp.where(gimbal, 1.0, a_ * c_ + b_ * d_)))  # z1 conj(z2)
+    return first, mid, last
 
 
 def _euler_to_rad(angles: _Array, degrees: bool) -> _Array:
@@ -655,8 +720,9 @@ def expmap_to_euler(v: _Input["*batch 3"], order: str, *, degrees: bool) -> _Out
     """Exponential map (rad) to intrinsic Euler angles (see `matrix_to_euler`)."""
     axes = _parse_order(order, "expmap_to_euler")
     degrees = _check_degrees(degrees, "expmap_to_euler")
-    ang = _q2e(_exp(_as_float(v, "v", (3,), "expmap_to_euler")), axes)
-    return jnp.rad2deg(ang) if degrees else ang
+    v = _as_float(v, "v", (3,), "expmap_to_euler")
+    ang = _q2e_parts(*_exp_parts(v[..., 0], v[..., 1], v[..., 2], fused=True), axes)
+    return _stack_last(tuple(jnp.rad2deg(a) for a in ang) if degrees else ang, fused=True)
 
 
 @_with_host

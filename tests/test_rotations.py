@@ -527,6 +527,21 @@ def test_float32_atan2_accuracy_and_gradient():
     assert all(np.isfinite(np.asarray(d)) for d in g(z, z))
 
 
+def test_float32_recip_and_rsqrt_accuracy_and_gradient():
+    d = np.float32(10.0) ** np.random.default_rng(4).uniform(-9, 9, 20000).astype(np.float32)
+    d[:3] = [1.0, 2.0, 0.5]
+    d64 = d.astype(np.float64)
+    for f, ref, dref in ((rot._recip, 1 / d64, -1 / d64**2), (rot._rsqrt, 1 / np.sqrt(d64), -0.5 * d64**-1.5)):
+        got = np.asarray(f(jnp.asarray(d)))
+        assert got.dtype == np.float32
+        np.testing.assert_allclose(got, ref, rtol=1.5e-7)
+        g = np.asarray(jax.jit(jax.vmap(jax.grad(f)))(jnp.asarray(d)))
+        np.testing.assert_allclose(g, dref, rtol=5e-7)
+        # other dtypes and NumPy input: the exact operations
+        np.testing.assert_array_equal(np.asarray(f(jnp.asarray(d64))), np.asarray(ref))
+        np.testing.assert_array_equal(f(d), np.float32(1) / (np.sqrt(d) if f is rot._rsqrt else d))
+
+
 def test_float32_sin_cos_accuracy_and_gradient():
     rng = np.random.default_rng(5)
     x = np.concatenate([rng.uniform(-4, 4, 20000), rng.uniform(-1e3, 1e3, 20000)]).astype(np.float32)

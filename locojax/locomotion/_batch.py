@@ -90,13 +90,13 @@ def _from_expmap(v: Array, kind: str, order: str) -> Array:
     """(..., 3) exp-maps -> ``kind``, computed on the separate components (`_stack_last`)."""
     if kind == "expmap":
         return v
-    w, x, y, z = _rot._exp_parts(v[..., 0], v[..., 1], v[..., 2])  # |q| = 1
+    w, x, y, z = _rot._exp_parts(v[..., 0], v[..., 1], v[..., 2], fused=kind == "euler")  # |q| = 1
     if kind == "quat":
         sign = jnp.where(w < 0, -1.0, 1.0)  # w >= 0, as `matrix_to_quat_wxyz`
         return _rot._stack_last((sign * w, sign * x, sign * y, sign * z))
     if kind == "euler":
         angles = _rot._q2e_parts(w, x, y, z, _rot._parse_order(order, "synthesize_batch"))
-        return _rot._stack_last(tuple(jnp.rad2deg(a) for a in angles))
+        return _rot._stack_last(tuple(jnp.rad2deg(a) for a in angles), fused=True)
     return _rot._stack_matrix(_rot._q2m_parts(w, x, y, z))
 
 
