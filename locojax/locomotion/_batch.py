@@ -147,7 +147,7 @@ def _positions(skeleton, spec, full, pelvis_R, mats):
     needed = sorted({a for i in flat for a in _ancestry(parents, i)})
     _, pos = _fk(rot, tr, parents, needed)
     mpu = skeleton.metres_per_unit
-    return pos[pelvis] * mpu, jnp.stack([pos[i] for c in idx for i in c], axis=1) * mpu
+    return pos[pelvis] * mpu, tuple(jnp.stack([pos[i] for i in c], axis=1) * mpu for c in idx)
 
 
 def _ancestry(parents, j):
@@ -218,8 +218,7 @@ def _drive(model: LocomotionModel, main, pelvis_quat: bool = False):
 
 
 def _one_path(model: LocomotionModel, main, kind: str, cleanup: bool):
-    """One artificial path (T, 3) -> (full path, pelvis, the five chains' joints side by
-    side, (T, joints, ...)) in ``kind``."""
+    """One artificial path (T, 3) -> (full path, pelvis, five chains) in ``kind``."""
     orders = euler_orders(model)
     # exp-map and quaternion output of the pelvis straight from quaternions (no clean-up,
     # which adjusts the pelvis as a matrix)
@@ -239,8 +238,8 @@ def _one_path(model: LocomotionModel, main, kind: str, cleanup: bool):
         mats[:_LEGS] = cleaned[:_LEGS]
     if kind == "positions":
         R = tuple(m if m is not None else _from_expmap(x, "matrix", "") for m, x in zip(mats, v))
-        pelvis, joints = _positions(model.skeleton, model.spec, full, pelvis_R, R)
-        return full, pelvis, joints
+        pelvis, chains = _positions(model.skeleton, model.spec, full, pelvis_R, R)
+        return full, pelvis, chains
     if pelvis_quat:
         w, x, y, z = pelvis_R
         sign = jnp.where(w < 0, -1.0, 1.0)  # w >= 0, as `matrix_to_quat_wxyz`
@@ -248,28 +247,17 @@ def _one_path(model: LocomotionModel, main, kind: str, cleanup: bool):
         pelvis = q if kind == "quat" else _rot._log(q)
     else:
         pelvis = _from_matrix(pelvis_R, kind, orders[0])
-    # the chains still exp-maps (after the legs, which the clean-up gives as matrices) are
-    # converted as one array, their joints side by side: one fused kernel, where five
-    # chain-sized ones (minor axes of 4-6 joints) took 1.4x as long; the joints of all
-    # chains leave the call as one array, split into chains outside (`_split_chains`)
+    chains = [None if m is None else _convert(m, kind, o, True) for m, o in zip(mats, orders[1:])]
+    # the chains still exp-maps are converted as one array (their joints side by side):
+    # one pass over the cascade's output, where five slices of it took twice as long
     rest = [k for k, m in enumerate(mats) if m is None]
-    assert rest == list(range(len(mats) - len(rest), len(mats)))
-    parts = [_convert(m, kind, o, True) for m, o in zip(mats, orders[1:]) if m is not None]
     if rest:
+        sizes = [v[k].shape[1] for k in rest]
         x = jnp.concatenate([v[k] for k in rest], axis=1)
-        parts.append(_convert(x, kind, tuple(o for k in rest for o in orders[1 + k]), False))
-    return full, pelvis, parts[0] if len(parts) == 1 else jnp.concatenate(parts, axis=1)
-
-
-def _chain_bounds(orders) -> list[tuple[int, int]]:
-    """(first, end) joint of each chain in the joints axis of `_one_path`'s output."""
-    ends = np.cumsum([len(o) for o in orders[1:]])
-    return list(zip([0, *ends[:-1].tolist()], ends.tolist()))
-
-
-def _split_chains(joints, orders) -> tuple:
-    """(batch, time, joints, ...) -> one array per chain."""
-    return tuple(joints[:, :, a:b] for a, b in _chain_bounds(orders))
+        y = _convert(x, kind, tuple(o for k in rest for o in orders[1 + k]), False)
+        for k, a, b in zip(rest, np.cumsum([0] + sizes[:-1]), np.cumsum(sizes)):
+            chains[k] = y[:, a:b]
+    return full, pelvis, tuple(chains)
 
 
 def _local_batch(model, paths, kind, cleanup, chunk):
@@ -398,8 +386,8 @@ def synthesize_batch(
     B, n_dev = shape[0], 1 if mesh is None else mesh.size
     step = None if chunk is None else chunk * n_dev
     if step is None or step >= B:
-        full, pelvis, joints = _run(model, paths, kind, bool(cleanup), mesh, dtype, B)
-        return BatchSynthesis(full, pelvis, _split_chains(joints, orders), kind, orders)
+        full, pelvis, chains = _run(model, paths, kind, bool(cleanup), mesh, dtype, B)
+        return BatchSynthesis(full, pelvis, tuple(chains), kind, orders)
     return _streamed(model, paths, kind, bool(cleanup), mesh, dtype, chunk, orders)
 
 
@@ -444,33 +432,26 @@ def _streamed(model, paths, kind, cleanup, mesh, dtype, chunk, orders) -> BatchS
     B = paths.shape[0]
     step = chunk * (1 if mesh is None else mesh.size)  # paths per chunk, all devices
     per_call = step * _CHUNKS_PER_CALL
-    bounds = _chain_bounds(orders)
     host = pending = None
     for s in range(0, B, per_call):
         n = min(per_call, -(-(B - s) // step) * step)
         x = _put(paths[s : s + n], mesh, dtype, n)
         out = _batch_jit(model, x, kind, cleanup, mesh, dtype, chunk)
         if host is None:  # shapes and dtypes are known before the values
-            full, pelvis, joints = (np.empty((B,) + a.shape[1:], a.dtype) for a in out)
-            host = (full, pelvis, tuple(np.empty(joints[:, :, a:b].shape, joints.dtype) for a, b in bounds))
+            host = jax.tree_util.tree_map(lambda a: np.empty((B,) + a.shape[1:], a.dtype), out)
         if pending is not None:
-            _copy_out(host, bounds, *pending)
+            _copy_out(host, *pending)
         pending = (s, out)
-    _copy_out(host, bounds, *pending)
+    _copy_out(host, *pending)
     full, pelvis, chains = host
-    return BatchSynthesis(full, pelvis, chains, kind, orders)
+    return BatchSynthesis(full, pelvis, tuple(chains), kind, orders)
 
 
-def _copy_out(host, bounds, start, out) -> None:
-    """One call's (full path, pelvis, joints) into the host arrays (the joints per chain)."""
-    (full, pelvis, chains), n = host, min(out[0].shape[0], host[0].shape[0] - start)
-    full[start : start + n] = np.asarray(out[0])[:n]
-    pelvis[start : start + n] = np.asarray(out[1])[:n]
-    joints = np.asarray(out[2])
-    for dst, (a, b) in zip(chains, bounds):
-        dst[start : start + n] = joints[:n, :, a:b]
-    for a in out:
-        a.delete()
+def _copy_out(host, start, out) -> None:
+    for dst, src in zip(jax.tree_util.tree_leaves(host), jax.tree_util.tree_leaves(out)):
+        n = min(src.shape[0], dst.shape[0] - start)
+        dst[start : start + n] = np.asarray(src)[:n]
+        src.delete()
 
 
 def distributed_shard(n: int) -> slice:
