@@ -289,9 +289,10 @@ def _exp_parts(x: _Array, y: _Array, z: _Array, fused: bool = False) -> tuple[_A
     """`_exp` on the components of ``v``: (w, x, y, z) of the quaternion.
 
     ``fused``: 1/theta by `_rsqrt`, so that XLA fuses the quaternion into the kernel of a
-    consumer that is itself one fused expression (`_q2e_parts`; measured 1.4x faster
-    Euler angles in float32). Consumers of several kernels (`_q2m_parts`: nine entries)
-    run faster on the quaternion that a square root and a division materialise once.
+    consumer that is itself one fused expression (`_q2e_parts`: the float32 conversion
+    timed alone, 146 against 81 ns a joint). Consumers of several kernels (`_q2m_parts`:
+    nine entries) run faster on the quaternion that a square root and a division
+    materialise once.
     """
     xp = _xp(x)
     theta2 = x * x + y * y + z * z
