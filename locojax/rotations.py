@@ -37,6 +37,7 @@ exact branch is fed a harmless dummy input in the small-angle region (the
 "double-where" trick) and its NaN never appears.
 """
 
+import functools
 import math
 import types
 
@@ -215,6 +216,30 @@ def _qmul(q1: _Array, q2: _Array) -> _Array:
     )
 
 
+def _flat(core: int):
+    """Decorator: run an array function on its first argument's leading dims flattened to
+    one, ``(..., *core) -> (n, *core)``, and give the result that leading shape back.
+
+    XLA's CPU backend vectorises a fused elementwise kernel along its minor axis; on
+    ``(frames, joints, 3)`` the components' minor axis is the 20-odd joints, which
+    vectorises poorly. Flattened, it is frames x joints long (float32 exp-map to Euler, 1.5e6
+    joints: 77 against 36 ns a joint; to matrix 123 against 91, measured). A reshape of a
+    contiguous array is free, and nested flattened functions fuse as before.
+    """
+
+    def deco(f):
+        @functools.wraps(f)
+        def flat(x, *args):
+            lead = x.shape[: x.ndim - core]
+            y = f(x.reshape((-1,) + x.shape[x.ndim - core :]), *args)
+            return y.reshape(lead + y.shape[1:])
+
+        return flat
+
+    return deco
+
+
+@_flat(1)
 def _q2m(q: _Array) -> _Array:
     xp = _xp(q)
     sq, n, pos = _safe_norm(q)
@@ -231,6 +256,7 @@ def _q2m(q: _Array) -> _Array:
     return xp.stack([xp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
+@_flat(2)
 def _m2q(R: _Array) -> _Array:
     xp = _xp(R)
     # Shepperd (1978): of the four algebraically equivalent formulas, use the one built
@@ -269,8 +295,8 @@ def _stack_last(parts, fused: bool = False) -> _Array:
     float32 quaternions 38 against 18 ns a vector), and the elementwise maths before it
     is best done on the separate components ("parts"). ``fused``: the parts are one
     expression of shared terms that XLA fuses into one kernel (the Euler angles); stacked
-    directly, that kernel evaluates one vector's components together (79 against 104 ns
-    a vector, measured).
+    directly, that kernel evaluates one vector's components together (float32, flattened
+    by `_flat`: 36 against 102 ns a vector, measured).
     """
     xp = _xp(*parts)
     if fused:
@@ -285,35 +311,24 @@ def _stack_matrix(parts) -> _Array:
     return xp.moveaxis(M.reshape((3, 3) + M.shape[1:]), (0, 1), (-2, -1))
 
 
-def _exp_parts(x: _Array, y: _Array, z: _Array, fused: bool = False) -> tuple[_Array, _Array, _Array, _Array]:
-    """`_exp` on the components of ``v``: (w, x, y, z) of the quaternion.
-
-    ``fused``: 1/theta by `_rsqrt`, so that XLA fuses the quaternion into the kernel of a
-    consumer that is itself one fused expression (`_q2e_parts`: the float32 conversion
-    timed alone, 146 against 81 ns a joint). Consumers of several kernels (`_q2m_parts`:
-    nine entries) run faster on the quaternion that a square root and a division
-    materialise once.
-    """
+def _exp_parts(x: _Array, y: _Array, z: _Array) -> tuple[_Array, _Array, _Array, _Array]:
+    """`_exp` on the components of ``v``: (w, x, y, z) of the quaternion."""
     xp = _xp(x)
     theta2 = x * x + y * y + z * z
     small = theta2 < _SMALL_SQ
     # double-where: the exact branch sees theta = 1 in the small-angle region so
     # sin(theta/2)/theta (0/0 at theta = 0) and sqrt'(0) never enter the gradient.
     t2 = xp.where(small, 1.0, theta2)
-    if fused:
-        inv = _rsqrt(t2)  # 1 / theta
-        sin_h, cos_h = _sin_cos(t2 * inv / 2)
-        k = sin_h * inv
-    else:
-        th = xp.sqrt(t2)
-        sin_h, cos_h = _sin_cos(th / 2)
-        k = sin_h / th
+    th = xp.sqrt(t2)
+    sin_h, cos_h = _sin_cos(th / 2)
+    k = sin_h / th
     w = xp.where(small, 1 - theta2 / 8 + theta2 * theta2 / 384, cos_h)
     # sin(theta/2)/theta = 1/2 - theta^2/48 + theta^4/3840 - ...
     k = xp.where(small, 0.5 - theta2 / 48 + theta2 * theta2 / 3840, k)
     return w, k * x, k * y, k * z
 
 
+@_flat(1)
 def _exp(v: _Array) -> _Array:
     return _stack_last(_exp_parts(v[..., 0], v[..., 1], v[..., 2]))
 
@@ -331,6 +346,7 @@ def _q2m_parts(w: _Array, x: _Array, y: _Array, z: _Array) -> tuple[_Array, ...]
     return (1 - (yy + zz), xy - wz, xz + wy, xy + wz, 1 - (xx + zz), yz - wx, xz - wy, yz + wx, 1 - (xx + yy))
 
 
+@_flat(1)
 def _log(q: _Array) -> _Array:
     xp = _xp(q)
     q = _canonical(q)
@@ -462,6 +478,7 @@ def _sin_cos(x: _Array) -> tuple[_Array, _Array]:
     return 2 * sh * ch, xp.where(z < (math.pi / 4) ** 2, 1 - 2 * sh * sh, 2 * ch * ch - 1)
 
 
+@_flat(1)
 def _q2e(q: _Array, axes: tuple[int, int, int]) -> _Array:
     r"""Quaternion (wxyz, any non-zero scale) to intrinsic Euler angles (a, b, c) in rad.
 
@@ -515,11 +532,19 @@ def _q2e_parts(w: _Array, qx: _Array, qy: _Array, qz: _Array, axes: tuple[int, i
     return first, mid, last
 
 
+@_flat(1)
+def _exp2e(v: _Array, axes: tuple[int, int, int], degrees: bool) -> _Array:
+    """Exponential maps (rad) to Euler angles, ``_q2e(_exp(v))`` on the components."""
+    ang = _q2e_parts(*_exp_parts(v[..., 0], v[..., 1], v[..., 2]), axes)
+    return _stack_last(tuple(_xp(v).rad2deg(a) for a in ang) if degrees else ang, fused=True)
+
+
 def _euler_to_rad(angles: _Array, degrees: bool) -> _Array:
     xp = _xp(angles)
     return xp.deg2rad(angles) if degrees else angles
 
 
+@_flat(2)
 def _m2e(R: _Array, axes: tuple[int, int, int]) -> _Array:
     xp = _xp(R)
     i, j, k = axes
@@ -722,8 +747,7 @@ def expmap_to_euler(v: _Input["*batch 3"], order: str, *, degrees: bool) -> _Out
     axes = _parse_order(order, "expmap_to_euler")
     degrees = _check_degrees(degrees, "expmap_to_euler")
     v = _as_float(v, "v", (3,), "expmap_to_euler")
-    ang = _q2e_parts(*_exp_parts(v[..., 0], v[..., 1], v[..., 2], fused=True), axes)
-    return _stack_last(tuple(jnp.rad2deg(a) for a in ang) if degrees else ang, fused=True)
+    return _exp2e(v, axes, degrees)
 
 
 @_with_host

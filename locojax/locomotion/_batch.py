@@ -86,11 +86,12 @@ def _check_output(output) -> str:
     return output
 
 
+@_rot._flat(1)
 def _from_expmap(v: Array, kind: str, order: str) -> Array:
     """(..., 3) exp-maps -> ``kind``, computed on the separate components (`_stack_last`)."""
     if kind == "expmap":
         return v
-    w, x, y, z = _rot._exp_parts(v[..., 0], v[..., 1], v[..., 2], fused=kind == "euler")  # |q| = 1
+    w, x, y, z = _rot._exp_parts(v[..., 0], v[..., 1], v[..., 2])  # |q| = 1
     if kind == "quat":
         sign = jnp.where(w < 0, -1.0, 1.0)  # w >= 0, as `matrix_to_quat_wxyz`
         return _rot._stack_last((sign * w, sign * x, sign * y, sign * z))
