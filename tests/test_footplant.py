@@ -101,6 +101,36 @@ def test_foot_skate_drops_on_synthesis(walk, cleaned):
     assert after < 0.75 * before, (before, after)
 
 
+def test_swing_lift_clears_the_ground_and_leaves_contacts(walk, cleaned):
+    """Between contacts the toe clears its neighbouring plants by about ``swing_clearance``;
+    the contacts and the planted positions are those of the clean-up without the lift."""
+    out, contacts = cleaned
+    flat, flat_contacts = clean_footplants(walk, return_contacts=True, swing_clearance=0.0)
+    np.testing.assert_array_equal(contacts, flat_contacts)
+    o, mpu = FootplantOptions(), walk.skeleton.metres_per_unit
+    p = out.world_transforms()[1] * mpu
+    p_flat = flat.world_transforms()[1] * mpu
+    rise = round(o.swing_rise * walk.frame_rate)
+    idx = np.arange(T)
+    checked = 0
+    for i, (_, _, ankle, toe) in enumerate(leg_joints(walk.skeleton)):
+        for k, joint in enumerate((ankle, toe)):
+            c = contacts[:, i, k]
+            np.testing.assert_allclose(p[c, joint], p_flat[c, joint], rtol=0, atol=1e-6)
+        spans = _intervals(contacts[:, i, 1])
+        any_c = contacts[:, i].any(axis=1)
+        far = np.array([np.abs(idx[any_c] - t).min() > rise for t in idx])
+        for (_, e0), (s1, _) in zip(spans, spans[1:]):
+            ground = min(p[e0 - 1, toe, 1], p[s1, toe, 1])
+            swing = np.arange(e0, s1)[far[e0:s1]]
+            if len(swing):
+                assert p[swing, toe, 1].min() >= ground + o.swing_clearance - 1e-3, (i, e0, s1)
+                checked += 1
+    assert checked >= 2
+    toes = [leg[3] for leg in leg_joints(walk.skeleton)]
+    assert (p[:, toes, 1] - p_flat[:, toes, 1]).max() > 0.5 * o.swing_clearance  # the lift did raise them
+
+
 def test_jit_matches_eager(walk):
     short = walk.select_frames(slice(0, 240))
     (rot, tr, off), static = _jit_args(short)
@@ -177,15 +207,17 @@ def test_chain_arrays_hook_matches_motion_path(model, walk, cleaned):
 
 
 def test_unreachable_plants_lower_the_root_without_nan(walk):
-    """Raise the root 4 cm for half a second: planted feet fall out of reach; the root comes
-    down again (up to max_root_drop) and nothing is NaN."""
+    """Raise the root 4 cm for half a second: feet fall out of reach; the root comes down
+    again (up to max_root_drop) and nothing is NaN. Here the foot out of reach is the swing
+    foot leaving and reaching its plants, which the swing lift raises into reach itself, so
+    the root adjustment is tested without it (the lift keeps the root within 1 mm)."""
     rot = np.asarray(walk.rotations).copy()
     tr = np.asarray(walk.translations).copy()
     bump = np.zeros(T)
     bump[200:260] = 0.04 / walk.skeleton.metres_per_unit
     tr[:, 0, 1] += np.convolve(bump, np.ones(21) / 21, mode="same")
     raised = Motion(walk.skeleton, walk.frame_time, rot, tr)
-    out = clean_footplants(raised)
+    out = clean_footplants(raised, swing_clearance=0.0)
     assert np.all(np.isfinite(out.rotations)) and np.all(np.isfinite(out.translations))
     drop = (out.translations[:, 0, 1] - raised.translations[:, 0, 1]) * walk.skeleton.metres_per_unit
     assert drop.min() < -0.005  # the root was lowered somewhere
@@ -333,6 +365,8 @@ def test_bad_options_and_skeletons(walk):
         clean_footplants(walk, height_on=0.05, height_off=0.02)
     with pytest.raises(ValueError, match="speed_on"):
         clean_footplants(walk, speed_on=-1.0)
+    with pytest.raises(ValueError, match="swing_clearance"):
+        clean_footplants(walk, swing_clearance=-0.01)
     with pytest.raises(TypeError, match="unknown foot-plant option"):
         clean_footplants(walk, hieght_on=0.02)
     with pytest.raises(ValueError, match="at least 3 frames"):

@@ -50,6 +50,9 @@ The algorithm (`footplant_cleanup`), per leg ``(hip, knee, ankle, toe)``:
    straight stance leg can no longer reach it), and wherever even the largest root
    adjustment does not reach; toe-only frames that cannot be reached end the toe contact
    (``trim_passes`` rounds of trimming and re-planting).
+   **Swing lift**: between contacts the foot is raised so that the toe clears the lower of
+   its neighbouring toe plants by about ``swing_clearance`` (a smooth shortfall, nothing
+   where it is already that high), faded in over ``swing_rise`` seconds from each contact.
 4. **Root adjustment**: a leg may stretch to ``max_extension`` of thigh + shin (or as far
    as the original motion stretched it in that frame, if further). Beyond that the root
    is lowered (at most ``max_root_drop``), then shifted horizontally toward the target
@@ -133,6 +136,13 @@ class FootplantOptions(NamedTuple):
     root_smooth: float = 0.1
     #: rounds of ending contacts whose plant is out of reach
     trim_passes: int = 3
+    #: a swing foot is raised so that its toe clears the ground (the nearer toe plant) by
+    #: about this much (m; 0 turns it off): a synthesised swing toe often skims the floor
+    #: (measured below 2 cm), which the GMD skating measure counts as skating. 6 cm is about
+    #: the swing clearance of subject 07's recorded walks (subject 16's is 1-2 cm)
+    swing_clearance: float = 0.06
+    #: the lift fades in and out over this long (s) from the nearest contact
+    swing_rise: float = 0.05
 
     def validated(self) -> "FootplantOptions":
         pos = ("height_on", "speed_on", "height_off", "speed_off", "lift_off", "plant_speed", "blend", "max_extension")
@@ -140,7 +150,9 @@ class FootplantOptions(NamedTuple):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"footplant option {name} must be a positive number, got {v!r}")
-        for name in ("min_contact", "min_gap", "ground_window", "max_root_drop", "max_root_shift", "root_smooth"):
+        nonneg = ("min_contact", "min_gap", "ground_window", "max_root_drop", "max_root_shift", "root_smooth",
+                  "swing_clearance", "swing_rise")
+        for name in nonneg:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"footplant option {name} must be a non-negative number, got {v!r}")
@@ -551,9 +563,36 @@ def _onto_reach(a, t, hip, foot_len, radius):
     return xp.where((_sq(a - hip) > radius**2)[:, None], p, a)
 
 
-def _leg_targets(ca, ct, xa, xt, wa, wt, hip, radius, foot_len, foot_len_t, frames, floor):
+def _swing_lift(c_any, ct, toe_y, plant_y, clear, rise):
+    """How far (file units) to raise a swing foot so that its toe clears the ground by about
+    ``clear``: the ground is the lower of the toe plants before and after (``plant_y``, the
+    plant height of each toe-contact frame), the shortfall is a soft plus
+    ``(d + sqrt(d^2 + eps^2)) / 2`` with ``eps = clear / 5`` (smooth, and small where the toe
+    is already high), faded in and out by a smoothstep over ``rise`` frames from the nearest
+    contact of either joint, so contacts and their plants are untouched."""
+    xp = _ns(c_any, ct, toe_y, plant_y)
+    T = toe_y.shape[0]
+    idx = xp.arange(T)
+    near = xp.minimum(
+        idx - _cumulative("max", xp.where(c_any, idx, -1)),
+        _cumulative("min", xp.where(c_any, idx, T), reverse=True) - idx,
+    )
+    last = _cumulative("max", xp.where(ct, idx, -1))
+    nxt = _cumulative("min", xp.where(ct, idx, T), reverse=True)
+    ground = xp.minimum(
+        xp.where(last >= 0, plant_y[xp.clip(last, 0, T - 1)], xp.inf),
+        xp.where(nxt < T, plant_y[xp.clip(nxt, 0, T - 1)], xp.inf),
+    )
+    ok = xp.isfinite(ground)
+    d = clear - (toe_y - xp.where(ok, ground, 0.0))
+    need = 0.5 * (d + xp.sqrt(d * d + (0.2 * clear) ** 2))
+    return xp.where(ok, _smoothstep(near.astype(toe_y.dtype) / rise) * need, 0.0)
+
+
+def _leg_targets(ca, ct, xa, xt, wa, wt, hip, radius, foot_len, foot_len_t, frames, floor, clear, rise):
     """Ankle target, toe target and the ankle and toe weights of one leg (see the module
-    docstring); ``wa``, ``wt`` weigh each frame in the mean that gives the plant."""
+    docstring); ``wa``, ``wt`` weigh each frame in the mean that gives the plant; ``clear``
+    and ``rise`` (file units, frames) are the swing lift's (`_swing_lift`; 0 turns it off)."""
     xp = _ns(ca, ct, xa, xt, wa, wt)
     T = ca.shape[0]
     pa, sa = _plants(ca, xa, wa, floor)
@@ -581,6 +620,10 @@ def _leg_targets(ca, ct, xa, xt, wa, wt, hip, radius, foot_len, foot_len_t, fram
     on_sphere = _onto_reach(on_sphere, t, hip, foot_len_t, radius)
     w = xp.where(ct, 1.0 - ca.astype(a.dtype), wt * (1.0 - xp.where(ca, 1.0, wa_next)))
     a = a + w[:, None] * (on_sphere - a)
+    if clear > 0:
+        lift = _swing_lift(ca | ct, ct, t[:, 1], pt[st, 1], clear, rise)
+        a = _set(a, (slice(None), 1), a[:, 1] + lift)
+        t = _set(t, (slice(None), 1), t[:, 1] + lift)
     return a, t, wa_prev + wa_next, wt
 
 
@@ -768,6 +811,7 @@ def footplant_cleanup(
     unit = 1.0 / metres_per_unit
     drop_max, shift_max = o.max_root_drop * unit, o.max_root_shift * unit
     smooth = round(o.root_smooth * fps)
+    clear, rise = o.swing_clearance * unit, max(1.0, o.swing_rise * fps)
 
     def per_leg(k, src):
         return xp.stack([src[leg[k]] for leg in legs], axis=1)
@@ -789,7 +833,7 @@ def footplant_cleanup(
     def plan(*args):
         return _map(
             lambda ca, ct, xa, xt, wa, wt, h, r, fl, flt: _leg_targets(
-                ca, ct, xa, xt, wa, wt, h, r, fl, flt, frames, o.plant_on_floor
+                ca, ct, xa, xt, wa, wt, h, r, fl, flt, frames, o.plant_on_floor, clear, rise
             ),
             (1, 1, 1, 1, 1, 1, 1, 1, 0, 1), 1, *args,
         )
