@@ -136,10 +136,12 @@ class FootplantOptions(NamedTuple):
     root_smooth: float = 0.1
     #: rounds of ending contacts whose plant is out of reach
     trim_passes: int = 3
-    #: a swing foot is raised so that its toe clears the ground (the nearer toe plant) by
-    #: about this much (m; 0 turns it off): a synthesised swing toe often skims the floor
-    #: (measured below 2 cm), which the GMD skating measure counts as skating. 6 cm is about
-    #: the swing clearance of subject 07's recorded walks (subject 16's is 1-2 cm)
+    #: a swing foot is raised so that its toe clears the ground (the lower of the toe plants
+    #: before and after) by about this much (m; 0 turns it off). Without it a synthesised
+    #: swing toe skims the floor, which the GMD skating ratio (toe below 5 cm and moving)
+    #: counts as skating. Measured at its fastest 15 % of frames (mid-swing), the toe is
+    #: 4.3-4.5 cm up in subject 16's straight walks, 7.4-8.8 cm in subject 07's, and
+    #: 7.1-7.3 cm in the default model's walks at 0.8-1.6 m/s with this default
     swing_clearance: float = 0.06
     #: the lift fades in and out over this long (s) from the nearest contact
     swing_rise: float = 0.05
