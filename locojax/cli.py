@@ -368,7 +368,7 @@ def _model_height_speed(model, speed: float | None) -> tuple[float, float]:
 
 
 def _synthesize_to_files(
-    model, spec: str, speed, fps: float, out: str, gif: str | None, html: str | None = None, cleanup: bool = True
+    model, spec: str, speed, fps: float, out: str, gif: str | None, html: str | None = None, cleanup=True
 ) -> dict:
     from .io import write_bvh
     from .locomotion import parse_path_spec, path_from_segments
@@ -513,7 +513,10 @@ def identify(files, asf, preset, refine, fps, max_order, upright, out):
 @click.option("--html", default=None, metavar="WALK.html", help="Also write the walk viewer: one self-contained HTML page to open in a browser.")
 @click.option("--cleanup/--no-cleanup", default=True, show_default=True,
               help="Foot-plant clean-up: planted feet held in place by leg IK on the character's own bones.")
-def synthesize(model_path, spec, speed, fps, out, gif, html, cleanup):
+@click.option("--swing-clearance", type=float, default=None, metavar="METRES",
+              help="With the clean-up: raise each swing foot so that its toe clears the ground by this much "
+                   "(default 0.06; 0 keeps the model's own foot height).")
+def synthesize(model_path, spec, speed, fps, out, gif, html, cleanup, swing_clearance):
     """Synthesise a walk along a path and write it as BVH.
 
     At most 72,000 frames (10 minutes at 120 fps; frames = path length / speed x fps).
@@ -527,6 +530,15 @@ def synthesize(model_path, spec, speed, fps, out, gif, html, cleanup):
         raise click.BadParameter(f"must be a positive number of m/s, got {speed}", param_hint="--speed")
     if not (math.isfinite(fps) and fps > 0):
         raise click.BadParameter(f"must be a positive number of frames per second, got {fps}", param_hint="--fps")
+    if swing_clearance is not None:
+        if not cleanup:
+            raise click.BadParameter("only applies with the clean-up; drop --no-cleanup", param_hint="--swing-clearance")
+        if not (math.isfinite(swing_clearance) and swing_clearance >= 0):
+            raise click.BadParameter(f"must be a non-negative number of metres, got {swing_clearance}",
+                                     param_hint="--swing-clearance")
+        from .locomotion import FootplantOptions
+
+        cleanup = FootplantOptions(swing_clearance=swing_clearance)
     _check_output(out, "BVH output")
     if gif is not None:
         _check_output(gif, "GIF output", suffix=".gif")

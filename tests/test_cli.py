@@ -24,7 +24,7 @@ def _run(args, env=None):
     [
         ([], ["identify", "synthesize", "evaluate", "demo"]),
         (["identify"], ["--asf", "--preset", "--refine", "--upright", "--keep-posture", "--out"]),
-        (["synthesize"], ["--model", "--path", "--speed", "--fps", "--out", "--gif"]),
+        (["synthesize"], ["--model", "--path", "--speed", "--fps", "--out", "--gif", "--swing-clearance"]),
         (["evaluate"], ["--model", "--asf", "--json"]),
         (["demo"], ["--data", "--out-dir"]),
     ],
@@ -44,6 +44,9 @@ def test_help(cmd, options):
         (["synthesize", "--path", "line 3; arc 1.5", "--out", "OUT/w.bvh"], "arc 1.5"),
         (["synthesize", "--path", "line 3", "--speed", "-1", "--out", "OUT/w.bvh"], "--speed"),
         (["synthesize", "--out", "OUT/w.bvh"], "--path"),
+        (["synthesize", "--path", "line 3", "--swing-clearance", "-0.1", "--out", "OUT/w.bvh"], "--swing-clearance"),
+        (["synthesize", "--path", "line 3", "--no-cleanup", "--swing-clearance", "0", "--out", "OUT/w.bvh"],
+         "only applies with the clean-up"),
         (["synthesize", "--path", "line 3", "--model", "OUT/none.model", "--out", "OUT/w.bvh"], "none.model"),
         (["identify", "OUT/missing.amc", "--out", "OUT/m.model"], "missing.amc"),
         (["identify", "OUT/x.c3d", "--out", "OUT/m.model"], "x.c3d"),
@@ -109,6 +112,24 @@ def test_synthesize_writes_bvh_and_gif(tmp_path, fake_model):
     assert ref.frame_count == n_expected
     assert gif.stat().st_size > 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["w.bvh", "w.gif"]
+
+
+@pytest.mark.parametrize("flags, cleanup", [
+    ([], True),
+    (["--no-cleanup"], False),
+    (["--swing-clearance", "0"], loco.FootplantOptions(swing_clearance=0.0)),
+])
+def test_synthesize_passes_the_cleanup(tmp_path, fake_model, monkeypatch, flags, cleanup):
+    seen = {}
+
+    def record(model, path, fps, cleanup=True):
+        seen["cleanup"] = cleanup
+        return motion_along(path, fps)
+
+    monkeypatch.setattr(loco, "synthesize", record)
+    result = _run(["synthesize", "--path", "line 1", "--fps", "60", *flags, "--out", str(tmp_path / "w.bvh")])
+    assert result.exit_code == 0, result.output
+    assert seen["cleanup"] == cleanup
 
 
 @pytest.mark.parametrize("exc, code, words", [(ValueError("bad model"), 1, "bad model"), (TypeError("oops"), 3, "internal error")])

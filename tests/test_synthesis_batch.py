@@ -23,7 +23,9 @@ from locojax import rotations as rot
 from locojax.locomotion import (
     OUTPUT_KINDS,
     BatchSynthesis,
+    FootplantOptions,
     distributed_shard,
+    leg_joints,
     load_pretrained,
     path_from_spec,
     synthesize,
@@ -118,10 +120,27 @@ def test_float32_matches_float64(model, paths, batch64):
             np.testing.assert_allclose(_matrices(e32[:, :, j], order), _matrices(e64[:, :, j], order), atol=1e-3)
 
 
+def test_cleanup_options_reach_the_batch_as_synthesize(model, paths):
+    """``cleanup=FootplantOptions(...)``: the batched clean-up uses those options, as `synthesize` does."""
+    flat = FootplantOptions(swing_clearance=0.0)
+    res = synthesize_batch(model, paths[:1], output="matrix", dtype=jnp.float64, cleanup=flat)
+    motion, lifted = synthesize(model, paths[0], cleanup=flat), synthesize(model, paths[0])
+    for (_, joints), R in zip(model.spec.chains, res.chains):
+        for j, name in enumerate(joints):
+            np.testing.assert_allclose(np.asarray(R)[0, :, j], motion.rotations[:, model.skeleton.index(name)], atol=1e-9)
+    # the options made a difference: with the default swing lift the legs move otherwise
+    idx = [j for leg in leg_joints(model.skeleton) for j in leg[:3]]
+    assert np.abs(lifted.rotations[:, idx] - motion.rotations[:, idx]).max() > 1e-2
+
+
 @pytest.mark.user_input
 def test_bad_chunk(model, paths):
     with pytest.raises(ValueError, match="chunk"):
         synthesize_batch(model, paths, chunk=0)
+    with pytest.raises(TypeError, match="cleanup must be True, False or a FootplantOptions"):
+        synthesize_batch(model, paths, cleanup="yes")
+    with pytest.raises(ValueError, match="swing_clearance"):
+        synthesize(model, paths[0], cleanup=FootplantOptions(swing_clearance=-1.0))
 
 
 @pytest.mark.user_input

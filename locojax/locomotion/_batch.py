@@ -19,7 +19,7 @@ from jax.sharding import PartitionSpec as P
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import rotations as _rot
-from ._footplant import _fk, clean_chain_rotations
+from ._footplant import FootplantOptions, _fk, clean_chain_rotations, cleanup_options
 from ._model import LocomotionModel
 from .. import _checks
 from .._statespace import StateSpace, simulate
@@ -218,24 +218,27 @@ def _drive(model: LocomotionModel, main, pelvis_quat: bool = False):
     return full, pelvis, _split_outputs(y[:, n_ps:], model.chains)
 
 
-def _one_path(model: LocomotionModel, main, kind: str, cleanup: bool):
-    """One artificial path (T, 3) -> (full path, pelvis, five chains) in ``kind``."""
+def _one_path(model: LocomotionModel, main, kind: str, cleanup: FootplantOptions | None):
+    """One artificial path (T, 3) -> (full path, pelvis, five chains) in ``kind``; ``cleanup``
+    the clean-up's options, None for none."""
     orders = euler_orders(model)
     # exp-map and quaternion output of the pelvis straight from quaternions (no clean-up,
     # which adjusts the pelvis as a matrix)
-    pelvis_quat = not cleanup and kind in ("expmap", "quat") and model.preset.pelvis_frame == "heading"
+    pelvis_quat = cleanup is None and kind in ("expmap", "quat") and model.preset.pelvis_frame == "heading"
     full, pelvis_R, outs = _drive(model, main, pelvis_quat)
     T = main.shape[0]
     v = [o.reshape(T, -1, 3) for o in outs]
     mats = [None] * len(v)  # chains known as matrices (the cleaned legs)
-    if cleanup:
+    if cleanup is not None:
         eye = jnp.eye(3, dtype=full.dtype)
         # the clean-up's forward kinematics reach the toes only: trunk and arms as identity
         given = tuple(
             _from_expmap(x, "matrix", "") if k < _LEGS else jnp.broadcast_to(eye, x.shape[:-1] + (3, 3))
             for k, x in enumerate(v)
         )
-        full, pelvis_R, cleaned = clean_chain_rotations(model.skeleton, model.spec, model.fps, full, pelvis_R, given)
+        full, pelvis_R, cleaned = clean_chain_rotations(
+            model.skeleton, model.spec, model.fps, full, pelvis_R, given, options=cleanup
+        )
         mats[:_LEGS] = cleaned[:_LEGS]
     if kind == "positions":
         R = tuple(m if m is not None else _from_expmap(x, "matrix", "") for m, x in zip(mats, v))
@@ -337,14 +340,15 @@ def synthesize_batch(
     output: str = "euler",
     dtype=jnp.float32,
     chunk: int | None = None,
-    cleanup: bool = True,
+    cleanup: bool | FootplantOptions = True,
     devices: Sequence[jax.Device] | Mesh | None = None,
 ) -> BatchSynthesis:
     """Many characters at once: artificial paths (batch, time, 3) in metres -> a `BatchSynthesis`.
 
     One jit-compiled call rolls out the gait generator, PS and the five chains (one
-    linear system, `_ps_cascade`) for every path (as `synthesize` with ``real=False``), holds planted feet in place (``cleanup``,
-    the same clean-up as `synthesize`, run on the legs inside the call) and converts each
+    linear system, `_ps_cascade`) for every path (as `synthesize` with ``real=False``), holds planted feet in place (``cleanup``:
+    True, False or a `FootplantOptions`, the same clean-up as `synthesize`, run on the legs
+    inside the call) and converts each
     rotation once into ``output`` (see `OUTPUT_KINDS` and `BatchSynthesis`): choose the
     kind you use, the conversions are most of the cost. Runs in ``dtype`` (float32 by
     default: synthesis needs no float64; float32 Euler angles use a polynomial atan2
@@ -372,6 +376,7 @@ def synthesize_batch(
     path: a host copy of ``paths``), a bad ``chunk`` or an unknown ``output``.
     """
     kind = _check_output(output)
+    cleanup = cleanup_options(cleanup)
     if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
         raise ValueError(f"chunk must be a positive int (paths per chunk) or None, got {chunk!r}")
     if not isinstance(paths, (np.ndarray, jax.Array)):
@@ -387,9 +392,9 @@ def synthesize_batch(
     B, n_dev = shape[0], 1 if mesh is None else mesh.size
     step = None if chunk is None else chunk * n_dev
     if step is None or step >= B:
-        full, pelvis, chains = _run(model, paths, kind, bool(cleanup), mesh, dtype, B)
+        full, pelvis, chains = _run(model, paths, kind, cleanup, mesh, dtype, B)
         return BatchSynthesis(full, pelvis, tuple(chains), kind, orders)
-    return _streamed(model, paths, kind, bool(cleanup), mesh, dtype, chunk, orders)
+    return _streamed(model, paths, kind, cleanup, mesh, dtype, chunk, orders)
 
 
 def _put(x, mesh, dtype, n: int):

@@ -953,6 +953,16 @@ def _options(options: FootplantOptions | None, overrides: dict) -> FootplantOpti
     return base._replace(**overrides).validated()
 
 
+def cleanup_options(cleanup) -> FootplantOptions | None:
+    """The ``cleanup`` argument of the synthesis functions: ``True`` the default options,
+    ``False`` none (no clean-up), or a `FootplantOptions` (validated)."""
+    if isinstance(cleanup, FootplantOptions):
+        return cleanup.validated()
+    if isinstance(cleanup, (bool, np.bool_)):
+        return DEFAULT_OPTIONS if cleanup else None
+    raise TypeError(f"cleanup must be True, False or a FootplantOptions, got {cleanup!r}")
+
+
 def clean_footplants(motion: Motion, spec=None, *, options: FootplantOptions | None = None,
                      return_contacts: bool = False, **overrides):
     """Foot-plant clean-up of a `locojax.io.Motion` (numpy in, numpy out, float64).

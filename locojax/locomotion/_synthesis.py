@@ -27,7 +27,7 @@ from ._features import (
 )
 from ._limits import check_frame_count
 from ._model import LocomotionModel
-from ._footplant import clean_footplants
+from ._footplant import FootplantOptions, clean_footplants, cleanup_options
 from ._gait import path_speed_turn
 from ._paths import heading_from_path, split_path
 from ._preset import Preset
@@ -198,7 +198,8 @@ def check_speed(model: LocomotionModel, main, *, real: bool = False) -> None:
 
 
 def synthesize(
-    model: LocomotionModel, path, *, real: bool = False, fps: float | None = None, cleanup: bool = True
+    model: LocomotionModel, path, *, real: bool = False, fps: float | None = None,
+    cleanup: bool | FootplantOptions = True,
 ) -> Motion:
     """A walk along ``path``: a (time, 3) pelvis path in metres sampled at the model's rate.
 
@@ -207,15 +208,18 @@ def synthesize(
     recorded pelvis path, see ``real_path_from_motion``) splits it into Xbar + Xtilde
     (eq. 19-20) and uses it as is. ``fps`` resamples the output (default: the model's).
     ``cleanup`` holds planted feet in place (`clean_footplants`: contact detection, one
-    plant per contact, two-bone leg IK with a small root adjustment; bone lengths kept).
+    plant per contact, two-bone leg IK with a small root adjustment, a swing lift; bone
+    lengths kept); a `FootplantOptions` chooses its settings, e.g.
+    ``FootplantOptions(swing_clearance=0.0)`` keeps the model's own foot height in swing.
     Returns a :class:`Motion` on the model's skeleton. ValueError for a malformed path
     or speeds outside what the model can walk (`check_speed`).
     """
     p = _checks.path("synthesize", path)
     main, full = (split_path(p, model.fps)[0], p) if real else (p, None)
     check_speed(model, main, real=real)
+    options = cleanup_options(cleanup)
     motion = walk(model, main, full, fps)
-    return clean_footplants(motion, model.spec) if cleanup else motion
+    return motion if options is None else clean_footplants(motion, model.spec, options=options)
 
 
 def walk(model: LocomotionModel, main, full=None, fps: float | None = None) -> Motion:
