@@ -222,9 +222,11 @@ def _flat(core: int):
 
     XLA's CPU backend vectorises a fused elementwise kernel along its minor axis; on
     ``(frames, joints, 3)`` the components' minor axis is the 20-odd joints, which
-    vectorises poorly. Flattened, it is frames x joints long (float32 exp-map to Euler, 1.5e6
-    joints: 77 against 36 ns a joint; to matrix 123 against 91, measured). A reshape of a
-    contiguous array is free, and nested flattened functions fuse as before.
+    vectorises poorly. Flattened, it is frames x joints long (with `_exp_parts`' plain square
+    root and division, measured in `synthesize_batch`,
+    64 paths of 1200 frames, float32, one core: Euler output 0.228 against 0.123 s, matrices
+    0.203 against 0.170 s). A reshape of a contiguous array is free, and nested flattened
+    functions fuse as before.
     """
 
     def deco(f):
@@ -295,8 +297,8 @@ def _stack_last(parts, fused: bool = False) -> _Array:
     float32 quaternions 38 against 18 ns a vector), and the elementwise maths before it
     is best done on the separate components ("parts"). ``fused``: the parts are one
     expression of shared terms that XLA fuses into one kernel (the Euler angles); stacked
-    directly, that kernel evaluates one vector's components together (float32, flattened
-    by `_flat`: 36 against 102 ns a vector, measured).
+    directly, that kernel evaluates one vector's components together (79 against 104 ns
+    a vector, measured).
     """
     xp = _xp(*parts)
     if fused:
