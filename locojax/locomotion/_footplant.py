@@ -143,7 +143,11 @@ class FootplantOptions(NamedTuple):
     #: 4.3-4.5 cm up in subject 16's straight walks, 7.4-8.8 cm in subject 07's, and
     #: 7.1-7.3 cm in the default model's walks at 0.8-1.6 m/s with this default
     swing_clearance: float = 0.06
-    #: the lift fades in and out over this long (s) from the nearest contact
+    #: the lift fades in and out over this long (s) from the nearest contact. Short, so the
+    #: toe is up by the time it moves fast, at the price of a quick lift (toe vertical
+    #: acceleration, 99th percentile, 0.8-1.6 m/s lines: 122-138 m/s^2 at 0.05 s, 85-107 at
+    #: 0.1 s, 29-40 in recordings); 0.1 s leaves more low, fast toe frames (GMD ratio 11-13 %
+    #: at 0.8-1.2 m/s instead of 7-8 %), measured
     swing_rise: float = 0.05
 
     def validated(self) -> "FootplantOptions":
