@@ -38,7 +38,8 @@ the ``--reference`` subjects near that speed, foot skate at or below theirs, GMD
 
 Figures: cadence steps/min (starred: the toes' strongest oscillation in 0.2-3.2 Hz
 is outside the 0.4-1.6 Hz band, so no stride was found), speed m/s, stride m, bob and sway mm (std), lean deg
-(positive = into the turn), skate % of frames. Definitions: ``gait_statistics``.
+(positive = into the turn), skate % of frames, toe accel: the 99th percentile of the toes'
+vertical acceleration, m/s^2 (how sharply the feet lift and land). Definitions: ``gait_statistics``.
 
 The data used in this project was obtained from mocap.cs.cmu.edu. The database was
 created with funding from NSF EIA-0196217.
@@ -137,15 +138,15 @@ def load_recordings(data: pathlib.Path):
 
 def recorded_table(recs: dict) -> dict:
     print("\n## Recordings (AMC, all frames)\n")
-    print("| trial | kind | s | speed | cadence | stride | bob mm | sway mm | lean L | lean R | skate % | GMD % |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| trial | kind | s | speed | cadence | stride | bob mm | sway mm | lean L | lean R | skate % | GMD % | toe accel |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     stats = {}
     for name, (kind, m) in recs.items():
         g = gait_statistics(m)
         stats[name] = (kind, g)
         print(f"| {name} | {kind} | {g.seconds:.1f} | {g.speed:.2f} | {_cad(g)} | {g.stride_length:.2f} | "
               f"{g.bob * 1e3:.1f} | {g.sway * 1e3:.1f} | {_f(g.lean_left_turns)} | {_f(g.lean_right_turns)} | "
-              f"{g.foot_skate * 100:.1f} | {g.skate_gmd * 100:.1f} |")
+              f"{g.foot_skate * 100:.1f} | {g.skate_gmd * 100:.1f} | {g.toe_vertical_accel:.0f} |")
     return stats
 
 
@@ -217,8 +218,9 @@ def synth_table(model, seconds: float, fit) -> list:
     a, b = fit if fit else (None, None)
     print(f"\n## Synthesis on artificial paths ({'clean-up on; skate before / after clean-up' if has_cleanup else 'synthesize has no cleanup= parameter: after clean-up n/a'})\n")
     print("| walk | s | speed | cadence first 10 s | last 10 s | last/first % | whole | recorded a v^b | whole vs rec. % "
-          "| stride | bob mm | sway mm | lean L | lean R | skate % before | after | GMD % before | after | synth s (1st, warm) |")
-    print("|" + "---|" * 19)
+          "| stride | bob mm | sway mm | lean L | lean R | skate % before | after | GMD % before | after "
+          "| toe accel before | after | synth s (1st, warm) |")
+    print("|" + "---|" * 21)
     walks = [(f"line {v} m/s", f"line {v * seconds:g}", v) for v in SPEEDS] + [("S-curve", S_CURVE, S_CURVE_SPEED)]
     results = []
     for label, spec, v in walks:
@@ -239,7 +241,8 @@ def synth_table(model, seconds: float, fit) -> list:
         print(f"| {label} | {g.seconds:.1f} | {g.speed:.2f} | {_f(c0)} | {_f(c1)} | {_f(steady)} | {_cad(g)} | "
               f"{_f(rec)} | {_f(diff)} | {g.stride_length:.2f} | {g.bob * 1e3:.1f} | {g.sway * 1e3:.1f} | "
               f"{_f(g.lean_left_turns)} | {_f(g.lean_right_turns)} | {_f(g0.foot_skate, 100)} | {after_skate} | "
-              f"{_f(g0.skate_gmd, 100)} | {after_gmd} | {t1 - t0:.1f}, {t2 - t1:.2f} |")
+              f"{_f(g0.skate_gmd, 100)} | {after_gmd} | {g0.toe_vertical_accel:.0f} | "
+              f"{f'{g.toe_vertical_accel:.0f}' if has_cleanup else 'n/a'} | {t1 - t0:.1f}, {t2 - t1:.2f} |")
         results.append((label, v, g, g0 if has_cleanup else None, c0, c1))
     return results
 

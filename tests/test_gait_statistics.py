@@ -201,6 +201,23 @@ def test_skating_ratio_thresholds(speed, lift, gmd, strict):
     assert g.skate_strict == pytest.approx(strict, abs=4 / 240)
 
 
+def test_toe_vertical_accel_of_a_sine_lift():
+    # toes at 5 + 5 sin(phase) cm: |y''| = 0.05 w^2 |sin|, whose 99th percentile is
+    # 0.05 w^2 cos(pi / 200); central differences twice scale it by sinc(w / fps)^2
+    pos, _ = _straight_walk(f_stride=0.9)
+    t = np.arange(pos.shape[0]) / FPS
+    w = 2 * np.pi * 0.9
+    for k, sgn in ((1, 1.0), (2, -1.0)):
+        pos[:, k, 1] = 0.05 + 0.05 * sgn * np.sin(w * t)
+    g = gait_statistics(_stick(pos))
+    h = w / FPS
+    expected = 0.05 * w**2 * math.cos(math.pi / 200) * (math.sin(h) / h) ** 2
+    assert g.toe_vertical_accel == pytest.approx(expected, rel=2e-3)
+    # independent of the file unit
+    g_cm = gait_statistics(_stick(pos, metres_per_unit=0.01))
+    assert g_cm.toe_vertical_accel == pytest.approx(g.toe_vertical_accel, rel=1e-9)
+
+
 def test_foot_skate_is_the_project_measure():
     m = _stick(_sliding_toe(1.0))
     assert gait_statistics(m).foot_skate == foot_skate(m)

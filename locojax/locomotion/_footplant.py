@@ -145,9 +145,10 @@ class FootplantOptions(NamedTuple):
     swing_clearance: float = 0.06
     #: the lift fades in and out over this long (s) from the nearest contact. Short, so the
     #: toe is up by the time it moves fast, at the price of a quick lift (toe vertical
-    #: acceleration, 99th percentile, 0.8-1.6 m/s lines: 122-138 m/s^2 at 0.05 s, 85-107 at
-    #: 0.1 s, 29-40 in recordings); 0.1 s leaves more low, fast toe frames (GMD ratio 11-13 %
-    #: at 0.8-1.2 m/s instead of 7-8 %), measured
+    #: acceleration, `GaitStatistics.toe_vertical_accel`, on 0.8-1.6 m/s lines: 95-111
+    #: m/s^2 at 0.05 s, 60-80 at 0.1 s, 44-68 without the lift; recordings 30-49); 0.1 s
+    #: leaves more low, fast toe frames (GMD ratio 11-13 % at 0.8-1.2 m/s instead of
+    #: 6-8 %), measured
     swing_rise: float = 0.05
 
     def validated(self) -> "FootplantOptions":

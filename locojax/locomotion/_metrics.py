@@ -234,6 +234,9 @@ class GaitStatistics:
         foot_skate: the project's measure, `foot_skate` (2.5 cm, 0.3 m/s; ankle and toe).
         skate_strict: the GMD rule at 2.5 cm and 0.3 m/s (toes only).
         skate_gmd: the GMD skating ratio (toes, 5 cm, 0.5 m/s).
+        toe_vertical_accel: 99th percentile of the toes' vertical acceleration
+            magnitude (m/s^2, both toes, central differences twice): how sharply the
+            feet lift and land (straight CMU walks of subjects 16 and 07: 30-49).
     """
 
     frames: int
@@ -251,6 +254,7 @@ class GaitStatistics:
     foot_skate: float
     skate_strict: float
     skate_gmd: float
+    toe_vertical_accel: float
 
     def to_dict(self) -> dict:
         """The figures as a plain dict (JSON-ready: ``None`` where there is no turn)."""
@@ -438,6 +442,9 @@ def gait_statistics(
       horizontal speed exceeds 0.5 m/s in that step and in a centred 5-step mean; the
       ratio is the fraction of steps in which either toe skates. **skate_strict** is the
       same rule at 2.5 cm and 0.3 m/s.
+    - **toe_vertical_accel** (m/s^2): the 99th percentile over frames and both toes of
+      ``|y''|``, the toe height differentiated twice by central differences
+      (``np.gradient``, one-sided at the ends) times ``fps^2``.
 
     The definitions are those of the numpy reference checker the tests compare with.
     For a windowed measure (e.g. cadence in the first and last 10 s) see
@@ -475,6 +482,7 @@ def gait_statistics(
         foot_skate=float(foot_skate(motion)),
         skate_strict=_skating_ratio(feet, fps, DEFAULT_HEIGHT_THRESHOLD, DEFAULT_SPEED_THRESHOLD),
         skate_gmd=_skating_ratio(feet, fps, GMD_HEIGHT, GMD_SPEED),
+        toe_vertical_accel=float(np.percentile(np.abs(np.gradient(np.gradient(feet[..., 1], axis=0), axis=0)), 99) * fps**2),
     )
 
 
