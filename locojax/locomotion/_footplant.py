@@ -141,7 +141,7 @@ class FootplantOptions(NamedTuple):
     #: swing toe skims the floor, which the GMD skating ratio (toe below 5 cm and moving)
     #: counts as skating. Measured at its fastest 15 % of frames (mid-swing), the toe is
     #: 4.3-4.5 cm up in subject 16's straight walks, 7.4-8.8 cm in subject 07's, and
-    #: 7.1-7.3 cm in the default model's walks at 0.8-1.6 m/s with this default
+    #: 6.4-7.3 cm in the default model's walks at 0.8-1.6 m/s with this default
     swing_clearance: float = 0.06
     #: the lift fades in and out over this long (s) from the nearest contact. Short, so the
     #: toe is up by the time it moves fast, at the price of a quick lift (toe vertical
