@@ -370,6 +370,7 @@ def _model_height_speed(model, speed: float | None) -> tuple[float, float]:
 def _synthesize_to_files(
     model, spec: str, speed, fps: float, out: str, gif: str | None, html: str | None = None, cleanup=True
 ) -> dict:
+    """``cleanup``: True, False or a `FootplantOptions`, as `synthesize` takes it."""
     from .io import write_bvh
     from .locomotion import parse_path_spec, path_from_segments
     from .locomotion._limits import check_segments_size
@@ -533,12 +534,12 @@ def synthesize(model_path, spec, speed, fps, out, gif, html, cleanup, swing_clea
     if swing_clearance is not None:
         if not cleanup:
             raise click.BadParameter("only applies with the clean-up; drop --no-cleanup", param_hint="--swing-clearance")
-        if not (math.isfinite(swing_clearance) and swing_clearance >= 0):
-            raise click.BadParameter(f"must be a non-negative number of metres, got {swing_clearance}",
-                                     param_hint="--swing-clearance")
         from .locomotion import FootplantOptions
 
-        cleanup = FootplantOptions(swing_clearance=swing_clearance)
+        try:
+            cleanup = FootplantOptions(swing_clearance=swing_clearance).validated()
+        except ValueError as e:
+            raise click.BadParameter(str(e), param_hint="--swing-clearance") from None
     _check_output(out, "BVH output")
     if gif is not None:
         _check_output(gif, "GIF output", suffix=".gif")

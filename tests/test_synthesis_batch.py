@@ -137,6 +137,10 @@ def test_cleanup_options_reach_the_batch_as_synthesize(model, paths):
 def test_bad_chunk(model, paths):
     with pytest.raises(ValueError, match="chunk"):
         synthesize_batch(model, paths, chunk=0)
+
+
+@pytest.mark.user_input
+def test_bad_cleanup(model, paths):
     with pytest.raises(TypeError, match="cleanup must be True, False or a FootplantOptions"):
         synthesize_batch(model, paths, cleanup="yes")
     with pytest.raises(ValueError, match="swing_clearance"):
