@@ -144,7 +144,9 @@ def timed(fns: dict, repeats: int, budget: float, cpus: dict | None = None) -> d
 def temp_bytes(model, paths, kind, cleanup) -> tuple[int, int]:
     """XLA's temporary and output buffer sizes of one compiled call on ``paths`` (one device)."""
     from locojax.locomotion._batch import _batch_jit
+    from locojax.locomotion._footplant import cleanup_options
 
+    cleanup = cleanup_options(cleanup)  # True / False -> the options `_batch_jit` takes
     params, static = eqx.partition(model, eqx.is_array)
     f = jax.jit(lambda p, x: _batch_jit(eqx.combine(p, static), x, kind, cleanup, None, jnp.float32))
     m = f.lower(params, jnp.asarray(paths, jnp.float32)).compile().memory_analysis()
