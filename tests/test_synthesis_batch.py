@@ -108,6 +108,22 @@ def test_streamed_calls_equal_one_call(model, paths, monkeypatch):
         np.testing.assert_allclose(b, np.asarray(a), rtol=0, atol=1e-10)
 
 
+@pytest.mark.parametrize("step", [1, 2])
+def test_mapped_call_equals_one_vmap(model, paths, batch64, monkeypatch, step):
+    """On a CPU a call maps over a few paths at a time (`_map_paths`): a temporaries budget
+    that fits ``step`` paths gives that step and the results of one vmap."""
+    from locojax.locomotion import _batch as batch_module
+
+    per_path = T * batch_module._TEMP_BYTES["euler"][1] * 2  # float64, with the clean-up
+    monkeypatch.setattr(batch_module, "_CPU_TEMP_BUDGET", per_path * step + per_path // 2)
+    assert batch_module._map_paths(T, "euler", batch_module.cleanup_options(True), jnp.float64, "cpu") == step
+    assert batch_module._map_paths(T, "euler", None, jnp.float64, "gpu") is None
+    got = _batch(model, paths, dtype=jnp.float64)
+    for a, b in zip(jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(batch64)):
+        assert a.shape == b.shape
+        np.testing.assert_allclose(np.asarray(a), b, rtol=0, atol=1e-10)
+
+
 def test_float32_matches_float64(model, paths, batch64):
     # x64 off inside: every intermediate (jnp.zeros defaults included) is then float32.
     with jax.enable_x64(False):

@@ -4,8 +4,9 @@ The pipeline per path is `drive` (gait generator, PS, the five-chain cascade), t
 optional foot-plant clean-up (`clean_chain_rotations`, on the legs only) and one
 conversion of every joint rotation into the requested kind; the batch is ``jax.vmap``
 over paths and ``jax.shard_map`` over the local devices (a one-axis ``Mesh`` named
-``"batch"``), and a chunked batch one such call per chunk, streamed into host arrays. Across hosts, each ``jax.distributed`` process
-synthesises the slice `distributed_shard` gives it.
+``"batch"``; on a CPU ``lax.map`` over a few paths at a time), and a chunked batch a few
+chunks per call, streamed into host arrays. Across hosts, each ``jax.distributed``
+process synthesises the slice `distributed_shard` gives it.
 """
 
 from collections.abc import Sequence
@@ -264,6 +265,36 @@ def _one_path(model: LocomotionModel, main, kind: str, cleanup: FootplantOptions
     return full, pelvis, tuple(chains)
 
 
+#: XLA's temporaries per float32 character-frame of a call, per output kind, without and
+#: with the clean-up (bytes; `memory_analysis` of the compiled call, 64 paths of 10 s).
+_TEMP_BYTES = {
+    "expmap": (336, 1505),
+    "quat": (616, 1505),
+    "euler": (593, 1505),
+    "matrix": (1408, 1440),
+    "positions": (3443, 3536),
+}
+
+#: The temporaries a call holds at a time on a CPU (``lax.map`` over its paths). XLA's CPU
+#: runtime allocates a call's temporaries with malloc, and glibc maps blocks above its
+#: mmap threshold (32 MiB at most) afresh on every call, so such a call touches every page
+#: of them anew: minor page faults, about 3 us per 4 KiB page here (64 ten-second paths,
+#: Euler output, one vmap: 11 thousand a call, a fifth of its time). Below the threshold
+#: glibc reuses the block from call to call.
+_CPU_TEMP_BUDGET = 28 * 2**20
+
+
+def _map_paths(frames: int, kind: str, cleanup, dtype, platform: str) -> int | None:
+    """Paths per device that one call computes at a time (``None``: all at once, as on a GPU)."""
+    if platform != "cpu":
+        return None
+    per_path = frames * _TEMP_BYTES[kind][cleanup is not None] * jnp.dtype(dtype).itemsize // 4
+    n = max(1, _CPU_TEMP_BUDGET // per_path)
+    # a power of two: a batch of 2^k paths splits into equal steps (lax.map computes a
+    # remainder in buffers of its own, which would take the call over the threshold)
+    return 1 << (n.bit_length() - 1)
+
+
 def _local_batch(model, paths, kind, cleanup, chunk):
     """The paths on one device: vmapped, ``chunk`` at a time when given."""
 
@@ -333,6 +364,12 @@ def _mesh(devices) -> Mesh | None:
     return Mesh(np.asarray(devs), ("batch",)) if len(devs) > 1 else None
 
 
+def _platform(devices) -> str:
+    if isinstance(devices, Mesh):
+        return devices.devices.flat[0].platform
+    return (jax.local_devices() if devices is None else list(devices))[0].platform
+
+
 def synthesize_batch(
     model: LocomotionModel,
     paths: Float[ArrayLike, "batch time 3"],
@@ -365,6 +402,12 @@ def synthesize_batch(
     ``chunk=64`` for thousands of paths (8192 paths of 10 s, Euler output, clean-up on:
     peak resident memory 3.8 GiB, of which the output is 2.6 GiB; measured).
 
+    On a CPU a call computes as many paths per device at a time (``lax.map``) as keep
+    XLA's temporaries under 28 MiB (`_CPU_TEMP_BUDGET`; a power of two: for 10 s paths at
+    120 Hz, float32, 64 with exp-map output, 32 with Euler angles, 16 with the clean-up), below glibc's
+    mmap threshold, so they are reused from call to call instead of mapped afresh:
+    results the same, 1.2-1.4x faster than one vmap of 64-256 paths (measured).
+
     ``devices`` (default: every local device, ``jax.local_devices()``) runs data-parallel:
     the batch axis of a one-axis ``Mesh`` named ``"batch"`` (pass one, or a device list)
     is sharded, each device synthesises its paths (``jax.shard_map``; no communication),
@@ -391,10 +434,12 @@ def synthesize_batch(
     orders = euler_orders(model)
     B, n_dev = shape[0], 1 if mesh is None else mesh.size
     step = None if chunk is None else chunk * n_dev
+    inner = _map_paths(shape[1], kind, cleanup, dtype, _platform(devices))
     if step is None or step >= B:
-        full, pelvis, chains = _run(model, paths, kind, cleanup, mesh, dtype, B)
+        full, pelvis, chains = _run(model, paths, kind, cleanup, mesh, dtype, B, inner)
         return BatchSynthesis(full, pelvis, tuple(chains), kind, orders)
-    return _streamed(model, paths, kind, cleanup, mesh, dtype, chunk, orders)
+    inner = chunk if inner is None else min(chunk, inner)
+    return _streamed(model, paths, kind, cleanup, mesh, dtype, chunk, inner, orders)
 
 
 def _put(x, mesh, dtype, n: int):
@@ -410,10 +455,11 @@ def _put(x, mesh, dtype, n: int):
     return jax.device_put(x, NamedSharding(mesh, P("batch")))
 
 
-def _run(model, paths, kind, cleanup, mesh, dtype, B):
-    """The whole batch in one call; on a mesh, padded to a multiple of its size."""
+def _run(model, paths, kind, cleanup, mesh, dtype, B, inner):
+    """The whole batch in one call, ``inner`` paths per device at a time; on a mesh, padded
+    to a multiple of its size."""
     n = B if mesh is None else B + (-B % mesh.size)
-    out = _batch_jit(model, _put(paths, mesh, dtype, n), kind, cleanup, mesh, dtype)
+    out = _batch_jit(model, _put(paths, mesh, dtype, n), kind, cleanup, mesh, dtype, inner)
     if n != B:
         out = jax.tree_util.tree_map(lambda a: a[:B], out)
     return out
@@ -427,8 +473,9 @@ def _run(model, paths, kind, cleanup, mesh, dtype, B):
 _CHUNKS_PER_CALL = 2
 
 
-def _streamed(model, paths, kind, cleanup, mesh, dtype, chunk, orders) -> BatchSynthesis:
-    """The batch in calls of `_CHUNKS_PER_CALL` chunks, copied into host arrays allocated once.
+def _streamed(model, paths, kind, cleanup, mesh, dtype, chunk, inner, orders) -> BatchSynthesis:
+    """The batch in calls of `_CHUNKS_PER_CALL` chunks, copied into host arrays allocated
+    once; each call computes ``inner`` paths per device at a time.
 
     Calls are dispatched asynchronously: call k + 1 is computing while call k's result
     is copied out and its device buffers released, so at most two calls' results and one
@@ -442,7 +489,7 @@ def _streamed(model, paths, kind, cleanup, mesh, dtype, chunk, orders) -> BatchS
     for s in range(0, B, per_call):
         n = min(per_call, -(-(B - s) // step) * step)
         x = _put(paths[s : s + n], mesh, dtype, n)
-        out = _batch_jit(model, x, kind, cleanup, mesh, dtype, chunk)
+        out = _batch_jit(model, x, kind, cleanup, mesh, dtype, inner)
         if host is None:  # shapes and dtypes are known before the values
             host = jax.tree_util.tree_map(lambda a: np.empty((B,) + a.shape[1:], a.dtype), out)
         if pending is not None:
