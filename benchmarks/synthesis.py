@@ -10,9 +10,19 @@ streamed into host arrays (the host copy is part of the measured time).
 
 Reference: the bare rollout of the same size, the five-chain cascade alone
 (``locojax.simulate`` of ``chain_cascade``: 30 states, the cascade's 18 input columns,
-[PS output; path features; 1], and 66 outputs; vmapped, random inputs, the same chunks,
-``lax.map`` in one call, the result left on the device), in the same process, so every
-ratio is taken within one run on the same load.
+[PS output; path features; 1], and 66 outputs; random inputs, the result left on the
+device), in the same process, so every ratio is taken within one run on the same load.
+It runs in one call in several ways, vmapped and ``lax.map``-ped over the streamed chunks
+and over 32 and 16 paths at a time (as `synthesize_batch` maps a call's paths on a CPU),
+and the fastest of them is the reference.
+
+Page faults. XLA's CPU runtime allocates each call's buffers with malloc, and glibc maps
+blocks above its mmap threshold (32 MiB at most) afresh on every call, so a call with
+large temporaries touches fresh pages every time: minor page faults, 4 KiB each, about
+3 us each on the machine of the results file (64 paths, Euler output, one vmap: 11
+thousand a call, 0.03 of its 0.12 s). Which program of a process pays them can change
+with the heap's history, so the same program's time moved up to 1.3x between runs of
+this script; table 1 prints the faults per warm call beside the times.
 
 Tables, in one run:
 
@@ -39,8 +49,9 @@ second of its warm runs).
     python benchmarks/synthesis.py [--batches 1 64 1024 8192] [--kinds-batch 1024] [--devices 2]
 
 Warm times are medians of interleaved runs (locojax kind, bare); compile time is the first
-call minus the warm median. float32 runs with x64 disabled. The vectorised numpy
-peer of the same maths is ``benchmarks/synthesis_numpy.py``.
+call minus the warm median. Synthesis runs in float32: its compiled program holds no
+float64 operation but the model parameters it casts. The vectorised numpy peer of the
+same maths is ``benchmarks/synthesis_numpy.py``.
 """
 
 import os
@@ -69,6 +80,7 @@ os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_t
 
 import argparse
 import json
+import resource
 import statistics
 import subprocess
 import time
@@ -108,12 +120,21 @@ def bare_fn(model, chunk):
     return run, cas.ninputs
 
 
+def bare_chunks(B: int, chunk: int | None) -> list:
+    """The bare rollout's variants at B paths, each one call: a plain vmap, in the streamed
+    ``chunk``s (``lax.map``) when given, and mapped 32 and 16 paths at a time, as
+    `synthesize_batch` maps the paths of a call on a CPU; the fastest is the reference."""
+    return [None] + ([chunk] if chunk else []) + [c for c in (32, 16) if c < B and c != chunk]
+
+
 def timed(fns: dict, repeats: int, budget: float, cpus: dict | None = None) -> dict:
     """First call and warm runs of each zero-argument callable, warm runs interleaved.
 
     ``cpus`` (name -> CPU ids) pins every thread of the process to those CPUs around each
     call of that callable (`_bench.pin_threads`); the others run on ``ALL_CPUS``. Returns
-    name -> (first call s, warm median s, warm runs, CPU s per wall s of the warm runs).
+    name -> (first call s, warm median s, warm runs, CPU s per wall s of the warm runs,
+    minor page faults per warm run: fresh pages that XLA's buffers touch, which glibc
+    handed back to the OS after an earlier call; 4 KiB each, a few microseconds each).
     """
     cpus = cpus or {}
     first = {}
@@ -124,21 +145,30 @@ def timed(fns: dict, repeats: int, budget: float, cpus: dict | None = None) -> d
         first[k] = time.perf_counter() - t0
     warm = {k: [] for k in fns}
     busy = {k: [] for k in fns}
+    faults = {k: [] for k in fns}
     start = time.perf_counter()
     while min(len(v) for v in warm.values()) < repeats and (
         min(len(v) for v in warm.values()) < 2 or time.perf_counter() - start < budget
     ):
         for k, f in fns.items():
             _bench.pin_threads(cpus.get(k, ALL_CPUS))
-            t0, c0 = time.perf_counter(), time.process_time()
+            t0, c0, p0 = time.perf_counter(), time.process_time(), _minor_faults()
             out = f()
             jax.block_until_ready(out)
             wall = time.perf_counter() - t0
+            faults[k].append(_minor_faults() - p0)
             warm[k].append(wall)
             busy[k].append((time.process_time() - c0) / wall)
             del out
     _bench.pin_threads(ALL_CPUS)
-    return {k: (first[k], statistics.median(warm[k]), len(warm[k]), statistics.median(busy[k])) for k in fns}
+    return {
+        k: (first[k], statistics.median(warm[k]), len(warm[k]), statistics.median(busy[k]), statistics.median(faults[k]))
+        for k in fns
+    }
+
+
+def _minor_faults() -> int:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 
 
 def temp_bytes(model, paths, kind, cleanup) -> tuple[int, int]:
@@ -204,7 +234,7 @@ def main(argv=None):
             [f"locojax {locojax.__version__}, backend {jax.default_backend()}, devices {devs}"],
         )
     )
-    model = load_pretrained()  # x64 off: float32 end to end
+    model = load_pretrained()  # float64; synthesize_batch casts it to float32 inside the call
     T = args.frames
     n_max = max(max(args.batches), args.kinds_batch)
     paths = _bench.make_paths(model, n_max, T)
@@ -221,10 +251,11 @@ def main(argv=None):
     sel = jnp.asarray(pick(B), jnp.float32)
     modes = {"call": None, "streamed": chunk_for(B)} if chunk_for(B) else {"call": None}
     fns = {}
-    for mode, chunk in modes.items():
-        bare, width = bare_fn(model, chunk)
+    variants = bare_chunks(B, modes.get("streamed"))
+    for c in variants:
+        bare, width = bare_fn(model, c)
         w = jnp.asarray(rng.standard_normal((B, T, width)), jnp.float32)
-        fns[("bare", mode)] = lambda bare=bare, w=w: bare(w)
+        fns[("bare", c)] = lambda bare=bare, w=w: bare(w)
     for cleanup in (False, True):
         for kind in OUTPUT_KINDS:
             for mode, chunk in modes.items():
@@ -232,31 +263,37 @@ def main(argv=None):
                     model, sel, output=k, cleanup=c, chunk=ch, devices=devs[:1]
                 )
     res = timed(fns, args.repeats, args.budget, {k: ONE_CPU for k in fns})
-    bare_rate = {mode: B * T / res[("bare", mode)][1] for mode in modes}
+    bare_rate = max(B * T / res[("bare", c)][1] for c in variants)  # the fastest variant
     print(f"\n## 1. Output kinds, batch {B} x {T} frames, one device on one core (CPU {ONE_CPU[0]}): one call "
           "(output left on the device, as the bare rollout's)"
-          + (f" and streamed, chunks of {modes['streamed']} into host arrays (the bare rollout: the same chunks in "
-             "one call)" if "streamed" in modes else "")
-          + " (char-frames/s; warm medians, interleaved; CPUs busy: CPU seconds per wall second)\n")
-    cols = "| output | clean-up | one call: compile s | warm s (runs) | CPUs busy | char-frames/s | / bare rollout |"
+          + (f" and streamed, chunks of {modes['streamed']} into host arrays" if "streamed" in modes else "")
+          + "; every ratio against the fastest bare rollout"
+          + " (char-frames/s; warm medians, interleaved; CPUs busy: CPU seconds per wall second; page faults: "
+          "minor faults per warm call, the fresh 4 KiB pages its buffers touched)\n")
+    cols = ("| output | clean-up | one call: compile s | warm s (runs) | CPUs busy | page faults | char-frames/s |"
+            " / bare rollout |")
     if "streamed" in modes:
-        cols += " streamed: warm s | char-frames/s | / bare rollout (chunked) |"
+        cols += " streamed: warm s | char-frames/s | / bare rollout |"
     print(cols)
     print("|---" * (cols.count("|") - 1) + "|")
 
     def cells(res, key):
-        f, m, n, u = res[key[:-1] + ("call",)]
+        f, m, n, u, pf = res[key if key[0] == "bare" else key + ("call",)]
         rate = B * T / m
-        row = f" {max(f - m, 0):.1f} | {m:.3g} ({n}) | {u:.2f} | {fmt(rate)} | {rate / bare_rate['call']:.2f} |"
-        if "streamed" in modes:
-            m = res[key[:-1] + ("streamed",)][1]
-            row += f" {m:.3g} | {fmt(B * T / m)} | {B * T / m / bare_rate['streamed']:.2f} |"
+        row = f" {max(f - m, 0):.1f} | {m:.3g} ({n}) | {u:.2f} | {pf:.0f} | {fmt(rate)} | {rate / bare_rate:.2f} |"
+        if "streamed" in modes and key[0] == "bare":
+            row += " - | - | - |"
+        elif "streamed" in modes:
+            m = res[key + ("streamed",)][1]
+            row += f" {m:.3g} | {fmt(B * T / m)} | {B * T / m / bare_rate:.2f} |"
         return row
 
-    print("| bare cascade rollout | - |" + cells(res, ("bare", "call")))
+    for c in variants:
+        how = "vmap" if c is None else f"{c} paths at a time"
+        print(f"| bare cascade rollout ({how}) | - |" + cells(res, ("bare", c)))
     for cleanup in (False, True):
         for kind in OUTPUT_KINDS:
-            print(f"| {kind} | {'yes' if cleanup else 'no'} |" + cells(res, (kind, cleanup, "call")), flush=True)
+            print(f"| {kind} | {'yes' if cleanup else 'no'} |" + cells(res, (kind, cleanup)), flush=True)
     del fns, res
 
     # -- table 2: batch sizes, one and all devices
@@ -264,7 +301,7 @@ def main(argv=None):
     print(f"\n## 2. Euler angles (BVH orders) with the clean-up, {T} frames per path: one device on one core, "
           f"one device on all {nc} cores, {nd} devices on {nc} cores (char-frames/s; warm medians, interleaved; "
           "CPUs busy: CPU seconds per wall second)\n")
-    cols = ("| batch | chunk per device | bare rollout, 1 core | 1 device, 1 core: compile s | char-frames/s | / bare |"
+    cols = ("| batch | chunk per device | bare rollout (fastest), 1 core | 1 device, 1 core: compile s | char-frames/s | / bare |"
             f" 1 device, {nc} cores | CPUs busy | {nd} devices, {nc} cores: compile s | char-frames/s | CPUs busy |"
             f" {nd} dev / 1 dev on 1 core | {nd} dev / 1 dev on {nc} cores |")
     print(cols)
@@ -272,21 +309,24 @@ def main(argv=None):
     for B in args.batches:
         sel = jnp.asarray(pick(B), jnp.float32)
         c1, cn = chunk_for(B), chunk_for(B, nd)
-        bare, width = bare_fn(model, c1)
-        w = jnp.asarray(rng.standard_normal((B, T, width)), jnp.float32)
 
         def one(sel=sel, c1=c1):
             return synthesize_batch(model, sel, chunk=c1, devices=devs[:1])
 
-        fns = {"bare": lambda: bare(w), "one": one, "one_all": one}
+        fns = {"one": one, "one_all": one}
+        for c in bare_chunks(B, c1):
+            bare, width = bare_fn(model, c)
+            w = jnp.asarray(rng.standard_normal((B, T, width)), jnp.float32)
+            fns[("bare", c)] = lambda bare=bare, w=w: bare(w)
         if nd > 1 and B >= nd:
             fns["all"] = lambda: synthesize_batch(model, sel, chunk=cn, devices=devs)
-        res = timed(fns, args.repeats, args.budget, {"bare": ONE_CPU, "one": ONE_CPU})
-        rb, (f1, m1, _, _), (_, m1a, _, u1a) = B * T / res["bare"][1], res["one"], res["one_all"]
+        res = timed(fns, args.repeats, args.budget, {k: ONE_CPU for k in fns if k != "one_all" and k != "all"})
+        rb = max(B * T / res[("bare", c)][1] for c in bare_chunks(B, c1))  # the fastest variant
+        (f1, m1, *_), (_, m1a, _, u1a, _) = res["one"], res["one_all"]
         row = (f"| {B} | {c1 or '-'} | {fmt(rb)} | {max(f1 - m1, 0):.1f} | {fmt(B * T / m1)} | {B * T / m1 / rb:.2f} |"
                f" {fmt(B * T / m1a)} | {u1a:.2f} |")
         if "all" in res:
-            fa, ma, _, ua = res["all"]
+            fa, ma, _, ua, _ = res["all"]
             row += f" {max(fa - ma, 0):.1f} | {fmt(B * T / ma)} | {ua:.2f} | {m1 / ma:.2f}x | {m1a / ma:.2f}x |"
         else:
             row += " - | - | - | - | - |"
