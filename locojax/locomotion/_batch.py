@@ -402,11 +402,12 @@ def synthesize_batch(
     ``chunk=64`` for thousands of paths (8192 paths of 10 s, Euler output, clean-up on:
     peak resident memory 3.8 GiB, of which the output is 2.6 GiB; measured).
 
-    On a CPU a call computes as many paths per device at a time (``lax.map``) as keep
-    XLA's temporaries under 28 MiB (`_CPU_TEMP_BUDGET`; a power of two: for 10 s paths at
-    120 Hz, float32, 64 with exp-map output, 32 with Euler angles, 16 with the clean-up), below glibc's
-    mmap threshold, so they are reused from call to call instead of mapped afresh:
-    results the same, 1.2-1.4x faster than one vmap of 64-256 paths (measured).
+    On a CPU a call computes as many paths per device at a time (``lax.map``, a power of
+    two) as keep XLA's temporaries under 28 MiB, below glibc's mmap threshold, so that
+    they are reused from call to call instead of mapped afresh (10 s paths at 120 Hz,
+    float32: 64 with exp-map output, 32 with Euler angles, 16 with the clean-up). Results
+    the same; at 64 paths, fresh processes, 1.32x faster with Euler angles than one vmap,
+    1.18x with quaternions, 1.70x with positions, 1.19x with the clean-up (measured).
 
     ``devices`` (default: every local device, ``jax.local_devices()``) runs data-parallel:
     the batch axis of a one-axis ``Mesh`` named ``"batch"`` (pass one, or a device list)
