@@ -172,13 +172,15 @@ def _minor_faults() -> int:
 
 
 def temp_bytes(model, paths, kind, cleanup) -> tuple[int, int]:
-    """XLA's temporary and output buffer sizes of one compiled call on ``paths`` (one device)."""
-    from locojax.locomotion._batch import _batch_jit
+    """XLA's temporary and output buffer sizes of one compiled call on ``paths`` (one device),
+    its paths mapped as `synthesize_batch` maps them on a CPU."""
+    from locojax.locomotion._batch import _batch_jit, _map_paths
     from locojax.locomotion._footplant import cleanup_options
 
     cleanup = cleanup_options(cleanup)  # True / False -> the options `_batch_jit` takes
+    inner = _map_paths(paths.shape[1], kind, cleanup, jnp.float32, "cpu")
     params, static = eqx.partition(model, eqx.is_array)
-    f = jax.jit(lambda p, x: _batch_jit(eqx.combine(p, static), x, kind, cleanup, None, jnp.float32))
+    f = jax.jit(lambda p, x: _batch_jit(eqx.combine(p, static), x, kind, cleanup, None, jnp.float32, inner))
     m = f.lower(params, jnp.asarray(paths, jnp.float32)).compile().memory_analysis()
     return int(m.temp_size_in_bytes), int(m.output_size_in_bytes)
 
@@ -334,7 +336,8 @@ def main(argv=None):
         del fns, res
 
     # -- table 3: memory
-    print("\n## 3. Memory (float32, Euler output; XLA's buffer assignment of one compiled call)\n")
+    print("\n## 3. Memory (float32, Euler output; XLA's buffer assignment of one compiled call, its paths mapped "
+          "as synthesize_batch maps them)\n")
     print("| paths in the call | clean-up | temporaries MiB | temporaries per char-frame KiB | outputs per char-frame B |")
     print("|---|---|---|---|---|")
     for B in (64, args.chunk):

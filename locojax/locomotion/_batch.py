@@ -397,10 +397,11 @@ def synthesize_batch(
     copies of its last path), and each call's result is copied into host (NumPy) arrays
     allocated once for the whole batch while the next call computes; the results equal
     those of one call. Besides that output (Euler angles: 288 B per character-frame),
-    one chunk's XLA temporaries (about 1.1 KiB per float32 character-frame without the
-    clean-up, 1.8 KiB with it) and two calls' results are live, so use e.g.
+    two calls' results and XLA's temporaries are live (on a CPU those of the few paths a
+    call computes at a time, below, 22-29 MiB; elsewhere one chunk's, about 0.6 KiB per
+    float32 character-frame with Euler output, 1.5 KiB with the clean-up), so use e.g.
     ``chunk=64`` for thousands of paths (8192 paths of 10 s, Euler output, clean-up on:
-    peak resident memory 3.8 GiB, of which the output is 2.6 GiB; measured).
+    peak resident memory 3.87 GiB on a CPU, of which the output is 2.6 GiB; measured).
 
     On a CPU a call computes as many paths per device at a time (``lax.map``, a power of
     two) as keep XLA's temporaries under 28 MiB, below glibc's mmap threshold, so that
