@@ -1,5 +1,6 @@
 """Synthesis: path -> PS -> the five-chain cascade -> a Motion, for one path or a batch."""
 
+import functools
 import math
 
 import jax
@@ -249,11 +250,21 @@ def _to_motion(model, full, pelvis_R, outs, fps) -> Motion:
 
 def euler_orders(model) -> tuple:
     """Rotation channel order of the pelvis, and of every joint of each chain."""
-    sk = model.skeleton
+    sk, spec = model.skeleton, model.spec
+    return _euler_orders(sk.names, sk.channels, spec.pelvis, tuple(joints for _, joints in spec.chains))
+
+
+@functools.lru_cache(maxsize=32)
+def _euler_orders(names, channels, pelvis, chains) -> tuple:
+    # from the static fields alone, once: `synthesize_batch` asks on every call, and the
+    # lookups through the modules' attributes took 3 ms a call
+    index = {n: i for i, n in enumerate(names)}
 
     def order(name):
-        letters = "".join(c[0] for c in sk.channels[sk.index(name)] if c.endswith("rotation"))
+        if name not in index:
+            raise ValueError(f"Skeleton has no joint {name!r}; joints: {', '.join(names)}.")
+        letters = "".join(c[0] for c in channels[index[name]] if c.endswith("rotation"))
         return letters if len(letters) == 3 else "ZYX"
 
-    return (order(model.spec.pelvis),) + tuple(tuple(order(j) for j in joints) for _, joints in model.spec.chains)
+    return (order(pelvis),) + tuple(tuple(order(j) for j in joints) for joints in chains)
 
