@@ -29,6 +29,9 @@ Tables, in one run:
 1. Output kinds at ``--kinds-batch`` paths, one device on one core, with and without the
    clean-up, in one call and streamed in chunks of ``--chunk`` paths: char-frames/s and the
    ratio to the bare rollout (the same chunks) on the same core.
+   With ``--fresh N``, table 1b: every row of table 1 again, each alone in a fresh process
+   (what one user's program gets; the heap's state there is that row's own), N rounds,
+   the median of the processes' warm medians.
 2. Euler output with the clean-up at each of ``--batches``: one device on one core, one
    device free to use every core, and ``--devices`` devices (forced host devices on a CPU:
    ``--xla_force_host_platform_device_count``, set here before JAX starts) on every core,
@@ -71,7 +74,7 @@ def _flag_arg(name, default):
     return default
 
 
-if "--memory-probe" not in sys.argv:
+if "--memory-probe" not in sys.argv and "--row-probe" not in sys.argv:
     _n_dev = int(_flag_arg("--devices", "2"))
     os.environ["XLA_FLAGS"] = (
         os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_n_dev}"
@@ -207,6 +210,57 @@ def memory_probe(B: int, frames: int, kind: str, chunk: int, cleanup: bool) -> N
                       "paths_gib": paths.nbytes / 2**30, "output_gib": out_b / 2**30, "seconds": took}))
 
 
+def row_probe(kind: str, cleanup: bool, B: int, frames: int, repeats: int) -> None:
+    """Run in a fresh process: one row of table 1 alone (``kind`` an output kind, or
+    ``bare`` / ``bareN``: the bare rollout as a vmap / N paths at a time), one device;
+    print the first call's and the warm median's seconds and the faults per warm call."""
+    model = load_pretrained()
+    T = frames
+    if kind.startswith("bare"):
+        bare, width = bare_fn(model, int(kind[4:]) if kind[4:] else None)
+        w = jnp.asarray(np.random.default_rng(0).standard_normal((B, T, width)), jnp.float32)
+        f = lambda: bare(w)  # noqa: E731
+    else:
+        paths = jnp.asarray(_bench.make_paths(model, B, T), jnp.float32)
+        f = lambda: synthesize_batch(model, paths, output=kind, cleanup=cleanup, devices=jax.devices()[:1])  # noqa: E731
+    first, warm, n, _, faults = timed({kind: f}, repeats, float("inf"))[kind]
+    print(json.dumps({"first": first, "warm": warm, "runs": n, "faults": faults}))
+
+
+def fresh_table(args, B: int, T: int) -> None:
+    """Table 1 again, every row alone in its own fresh process (what one user's program
+    gets), ``--fresh`` rounds of all rows: the median of the processes' warm medians."""
+    rows = [("bare", False), ("bare32", False), ("bare16", False)]
+    rows += [(k, c) for c in (False, True) for k in OUTPUT_KINDS]
+    got = {r: [] for r in rows}
+    for _ in range(args.fresh):
+        for kind, cleanup in rows:
+            cmd = [sys.executable, __file__, "--cores", str(ONE_CPU[0]), "--row-probe", kind, str(int(cleanup)),
+                   str(B), str(T), str(args.repeats)]
+            out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            try:
+                got[(kind, cleanup)].append(json.loads(out.stdout.strip().splitlines()[-1]))
+            except (IndexError, ValueError):
+                print(f"# row probe {kind} failed: {(out.stdout + out.stderr)[-2000:]}")
+                return
+    med = {r: statistics.median(p["warm"] for p in v) for r, v in got.items()}
+    ref = min(med[r] for r in rows[:3])
+    print(f"\n## 1b. Output kinds, batch {B} x {T} frames, every row alone in a fresh process on one core "
+          f"(CPU {ONE_CPU[0]}), {args.fresh} rounds: the median over the processes of each one's warm median; "
+          "every ratio against the fastest bare rollout\n")
+    print("| output | clean-up | warm s: median (min-max) | page faults per call (median) | char-frames/s | / bare rollout |")
+    print("|---|---|---|---|---|---|")
+    for kind, cleanup in rows:
+        v = got[(kind, cleanup)]
+        w = [p["warm"] for p in v]
+        name = {"bare": "bare cascade rollout (vmap)", "bare32": "bare cascade rollout (32 paths at a time)",
+                "bare16": "bare cascade rollout (16 paths at a time)"}.get(kind, kind)
+        print(f"| {name} | {'-' if kind.startswith('bare') else ('yes' if cleanup else 'no')} | "
+              f"{med[(kind, cleanup)]:.3g} ({min(w):.3g}-{max(w):.3g}) | "
+              f"{statistics.median(p['faults'] for p in v):.0f} | {fmt(B * T / med[(kind, cleanup)])} | "
+              f"{ref / med[(kind, cleanup)]:.2f} |", flush=True)
+
+
 def fmt(x) -> str:
     return f"{x:.3g}"
 
@@ -222,11 +276,17 @@ def main(argv=None):
     ap.add_argument("--budget", type=float, default=30.0, help="seconds of warm runs per row (at least 2 rounds)")
     ap.add_argument("--memory-batch", type=int, default=8192, help="paths of the fresh-process memory probe (0: skip)")
     ap.add_argument("--cores", default="all", help="CPU ids to pin to, comma list, or 'all' (default)")
+    ap.add_argument("--fresh", type=int, default=0,
+                    help="rounds of table 1b: every row of table 1 alone in a fresh process (0: skip)")
     ap.add_argument("--memory-probe", nargs=5, metavar=("B", "FRAMES", "KIND", "CHUNK", "CLEANUP"), help=argparse.SUPPRESS)
+    ap.add_argument("--row-probe", nargs=5, metavar=("KIND", "CLEANUP", "B", "FRAMES", "REPEATS"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.memory_probe:
         B, frames, kind, chunk, cleanup = args.memory_probe
         return memory_probe(int(B), int(frames), kind, int(chunk), cleanup == "1")
+    if args.row_probe:
+        kind, cleanup, B, frames, repeats = args.row_probe
+        return row_probe(kind, cleanup == "1", int(B), int(frames), int(repeats))
 
     devs = jax.local_devices()
     print(
@@ -297,6 +357,8 @@ def main(argv=None):
         for kind in OUTPUT_KINDS:
             print(f"| {kind} | {'yes' if cleanup else 'no'} |" + cells(res, (kind, cleanup)), flush=True)
     del fns, res
+    if args.fresh:
+        fresh_table(args, B, T)
 
     # -- table 2: batch sizes, one and all devices
     nd, nc = len(devs), len(ALL_CPUS)
