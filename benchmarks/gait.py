@@ -34,10 +34,13 @@ itself ("own fit": how much of it those inputs can describe at all).
 A goals table checks the targets for synthesis (cadence within 10 % of the recorded
 relation and steady within 3 %, bob and sway within 30 % of the straight recordings of
 the ``--reference`` subjects near that speed, foot skate at or below theirs, GMD ratio
-<= 10 %, lean 1-6 deg into both turns of the S-curve).
+<= 10 %, lean 1-6 deg into both turns of the S-curve). Bob is checked twice: as the std of
+the root height (walkcheck's measure) and about the floor plane (``bob_about_floor``),
+because subject 07's capture floor rises about 2 cm per metre walked, which the first
+counts as bob; the artificial paths are level, so the two agree on synthesis.
 
 Figures: cadence steps/min (starred: the toes' strongest oscillation in 0.2-3.2 Hz
-is outside the 0.4-1.6 Hz band, so no stride was found), speed m/s, stride m, bob and sway mm (std), lean deg
+is outside the 0.4-1.6 Hz band, so no stride was found), speed m/s, stride m, bob (about the floor plane too) and sway mm (std), lean deg
 (positive = into the turn), skate % of frames, toe accel: the 99th percentile of the toes'
 vertical acceleration, m/s^2 (how sharply the feet lift and land). Definitions: ``gait_statistics``.
 
@@ -138,15 +141,15 @@ def load_recordings(data: pathlib.Path):
 
 def recorded_table(recs: dict) -> dict:
     print("\n## Recordings (AMC, all frames)\n")
-    print("| trial | kind | s | speed | cadence | stride | bob mm | sway mm | lean L | lean R | skate % | GMD % | toe accel |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| trial | kind | s | speed | cadence | stride | bob mm | bob about floor mm | sway mm | lean L | lean R | skate % | GMD % | toe accel |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     stats = {}
     for name, (kind, m) in recs.items():
         g = gait_statistics(m)
         stats[name] = (kind, g)
         print(f"| {name} | {kind} | {g.seconds:.1f} | {g.speed:.2f} | {_cad(g)} | {g.stride_length:.2f} | "
-              f"{g.bob * 1e3:.1f} | {g.sway * 1e3:.1f} | {_f(g.lean_left_turns)} | {_f(g.lean_right_turns)} | "
-              f"{g.foot_skate * 100:.1f} | {g.skate_gmd * 100:.1f} | {g.toe_vertical_accel:.0f} |")
+              f"{g.bob * 1e3:.1f} | {g.bob_about_floor * 1e3:.1f} | {g.sway * 1e3:.1f} | {_f(g.lean_left_turns)} | "
+              f"{_f(g.lean_right_turns)} | {g.foot_skate * 100:.1f} | {g.skate_gmd * 100:.1f} | {g.toe_vertical_accel:.0f} |")
     return stats
 
 
@@ -167,7 +170,7 @@ def near(stats: dict, speed: float, subjects=("16", "07")):
             if n[:2] in subjects and k.startswith("straight") and abs(g.speed - speed) <= NEAR_SPEED]
 
 
-_REF_KEYS = ("cadence", "stride_length", "bob", "sway", "foot_skate", "skate_gmd")
+_REF_KEYS = ("cadence", "stride_length", "bob", "bob_about_floor", "sway", "foot_skate", "skate_gmd")
 
 
 def reference(stats: dict, speed: float, subjects) -> dict | None:
@@ -182,16 +185,16 @@ def reference(stats: dict, speed: float, subjects) -> dict | None:
 
 def reference_at_speeds(stats: dict, a: float, b: float) -> None:
     print(f"\n## Recordings near each benchmark speed (straight walks within {NEAR_SPEED} m/s)\n")
-    print("| speed | subjects | trials | cadence a v^b | cadence | stride | bob mm | sway mm | skate % | GMD % |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| speed | subjects | trials | cadence a v^b | cadence | stride | bob mm | bob about floor mm | sway mm | skate % | GMD % |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for v in SPEEDS:
         for subjects in (("16", "07"), ("16",), ("07",)):
             r = reference(stats, v, subjects)
             if r is None:
-                print(f"| {v} | {'+'.join(subjects)} | none | {a * v**b:.1f} | n/a | n/a | n/a | n/a | n/a | n/a |")
+                print(f"| {v} | {'+'.join(subjects)} | none | {a * v**b:.1f} | n/a | n/a | n/a | n/a | n/a | n/a | n/a |")
                 continue
             print(f"| {v} | {'+'.join(subjects)} | {r['trials']} | {a * v**b:.1f} | {r['cadence']:.1f} | "
-                  f"{r['stride_length']:.2f} | {r['bob'] * 1e3:.1f} | {r['sway'] * 1e3:.1f} | "
+                  f"{r['stride_length']:.2f} | {r['bob'] * 1e3:.1f} | {r['bob_about_floor'] * 1e3:.1f} | {r['sway'] * 1e3:.1f} | "
                   f"{r['foot_skate'] * 100:.1f} | {r['skate_gmd'] * 100:.1f} |")
     turns = [(n, g) for n, (k, g) in stats.items() if k.startswith("turn")]
     if turns:
@@ -218,9 +221,9 @@ def synth_table(model, seconds: float, fit) -> list:
     a, b = fit if fit else (None, None)
     print(f"\n## Synthesis on artificial paths ({'clean-up on; skate before / after clean-up' if has_cleanup else 'synthesize has no cleanup= parameter: after clean-up n/a'})\n")
     print("| walk | s | speed | cadence first 10 s | last 10 s | last/first % | whole | recorded a v^b | whole vs rec. % "
-          "| stride | bob mm | sway mm | lean L | lean R | skate % before | after | GMD % before | after "
+          "| stride | bob mm | bob about floor mm | sway mm | lean L | lean R | skate % before | after | GMD % before | after "
           "| toe accel before | after | synth s (1st, warm) |")
-    print("|" + "---|" * 21)
+    print("|" + "---|" * 22)
     walks = [(f"line {v} m/s", f"line {v * seconds:g}", v) for v in SPEEDS] + [("S-curve", S_CURVE, S_CURVE_SPEED)]
     results = []
     for label, spec, v in walks:
@@ -239,7 +242,8 @@ def synth_table(model, seconds: float, fit) -> list:
         after_skate = _f(g.foot_skate, 100) if has_cleanup else "n/a"
         after_gmd = _f(g.skate_gmd, 100) if has_cleanup else "n/a"
         print(f"| {label} | {g.seconds:.1f} | {g.speed:.2f} | {_f(c0)} | {_f(c1)} | {_f(steady)} | {_cad(g)} | "
-              f"{_f(rec)} | {_f(diff)} | {g.stride_length:.2f} | {g.bob * 1e3:.1f} | {g.sway * 1e3:.1f} | "
+              f"{_f(rec)} | {_f(diff)} | {g.stride_length:.2f} | {g.bob * 1e3:.1f} | {g.bob_about_floor * 1e3:.1f} | "
+              f"{g.sway * 1e3:.1f} | "
               f"{_f(g.lean_left_turns)} | {_f(g.lean_right_turns)} | {_f(g0.foot_skate, 100)} | {after_skate} | "
               f"{_f(g0.skate_gmd, 100)} | {after_gmd} | {g0.toe_vertical_accel:.0f} | "
               f"{f'{g.toe_vertical_accel:.0f}' if has_cleanup else 'n/a'} | {t1 - t0:.1f}, {t2 - t1:.2f} |")
@@ -266,7 +270,7 @@ def goals_table(results, stats: dict, fit, subjects) -> None:
                 abs(g.cadence / rec - 1) <= 0.10)
         if c0 is not None:
             row("steady: last vs first 10 s within 3 %", label, f"{c0:.1f} -> {c1:.1f}", "+-3 %", abs(c1 / c0 - 1) <= 0.03)
-        for key, name in (("bob", "bob"), ("sway", "sway")):
+        for key, name in (("bob", "bob"), ("bob_about_floor", "bob about the floor plane"), ("sway", "sway")):
             if ref is None:
                 row(f"{name} within 30 % of recorded", label, f"{getattr(g, key) * 1e3:.1f} mm", "no recording", None)
                 continue

@@ -313,6 +313,7 @@ _SYNTHESIS_ROWS = (
     ("cadence", "cadence", "steps/min", 1.0),
     ("stride_length", "stride length", "m", 1.0),
     ("bob", "pelvis bob (std)", "mm", 1000.0),
+    ("bob_about_floor", "  about the floor plane", "mm", 1000.0),
     ("sway", "lateral sway (std)", "mm", 1000.0),
     ("lean_into_turns", "lean into turns", "deg", 1.0),
     ("foot_skate", "foot skate (project)", "%", 100.0),

@@ -134,6 +134,35 @@ def test_stride_outside_the_band_is_flagged(f_stride, inside):
         assert g.cadence == pytest.approx(120 * f_stride, abs=0.15)
 
 
+@pytest.mark.parametrize("given_path", [True, False])
+def test_bob_about_a_sloping_floor(given_path):
+    # A walk up a 2 % slope (as CMU subject 07's capture floor) with the step-rate bob and
+    # a stride-rate one in phase with the sway: the plane over the main path takes the
+    # rise and leaves both bobs, whose std is the root of their halved squared amplitudes.
+    pos, line = _straight_walk(seconds=10.0)
+    phase = 2 * np.pi * 0.9 * np.arange(len(pos)) / FPS
+    rise = 0.02 * pos[:, 0, 2]
+    pos[:, :, 1] += (0.008 * np.sin(phase) + rise)[:, None]
+    line[:, 1] += rise
+    level = math.sqrt((0.02**2 + 0.008**2) / 2)
+    g = gait_statistics(_stick(pos), main_path=line if given_path else None)
+    assert g.bob_about_floor == pytest.approx(level, rel=2e-3 if given_path else 2e-2)
+    # the std of the root height counts the rise, 0.24 m over the walk: 0.24 / sqrt 12
+    assert g.bob == pytest.approx(math.sqrt(level**2 + 0.24**2 / 12), rel=2e-2)
+    flat = gait_statistics(_stick(_straight_walk(seconds=10.0)[0]), main_path=line)
+    assert flat.bob_about_floor == pytest.approx(flat.bob, rel=2e-3)
+
+
+def test_bob_about_a_tilted_floor_on_a_circle():
+    pos, main = _circle_walk()
+    phase = 2 * np.pi * 0.9 * np.arange(len(pos)) / FPS
+    floor = 0.01 * pos[:, 0, 0] - 0.03 * pos[:, 0, 2]
+    pos[:, :, 1] += (floor + 0.02 * np.cos(2 * phase))[:, None]
+    g = gait_statistics(_stick(pos), main_path=main)
+    assert g.bob_about_floor == pytest.approx(0.02 / math.sqrt(2), rel=5e-3)
+    assert g.bob > 3 * g.bob_about_floor
+
+
 def test_sway_about_the_lowpassed_path():
     # A 1 s box filter averages a 1 Hz sway to exactly zero (away from the padded ends),
     # so without a main path the sway is still the amplitude / sqrt 2.
@@ -363,4 +392,7 @@ def test_cli_evaluate_prints_the_synthesis_table(cmu_dir):
     rec = gait_statistics(io.read_amc(d / "07_06.amc", d / "07.asf"))
     assert float(table["cadence"][-1]) == pytest.approx(rec.cadence, rel=5e-3)  # 3 significant digits
     assert float(table["pelvis bob (std)"][-1]) == pytest.approx(rec.bob * 1e3, rel=5e-3)
+    # subject 07 walks up a sloping floor: its root rises ~2 cm per metre, not bob
+    assert float(table["about the floor plane"][-1]) == pytest.approx(rec.bob_about_floor * 1e3, rel=5e-3)
+    assert rec.bob_about_floor < 0.6 * rec.bob
     assert table["lean into turns"][-2:] == ["n/a", "n/a"]  # a straight walk

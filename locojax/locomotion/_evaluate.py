@@ -24,7 +24,9 @@ def chain_vaf(y: np.ndarray, y_hat: np.ndarray) -> float:
 
 #: Gait figures `evaluate` reports for synthesis on each trial's main path (keys of
 #: `GaitStatistics`), each beside the recording's.
-SYNTHESIS_GAIT_KEYS = ("speed", "cadence", "stride_length", "bob", "sway", "lean_into_turns", "foot_skate", "skate_gmd")
+SYNTHESIS_GAIT_KEYS = (
+    "speed", "cadence", "stride_length", "bob", "bob_about_floor", "sway", "lean_into_turns", "foot_skate", "skate_gmd"
+)
 #: The foot-skate figures again after the foot-plant clean-up (what `synthesize` gives
 #: by default), keyed ``<key>_cleaned``.
 CLEANED_GAIT_KEYS = ("foot_skate", "skate_gmd")
@@ -124,7 +126,8 @@ def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: 
     of the 1 s low-passed root path), ``cadence`` (steps/min, dominant 0.4-1.6 Hz
     frequency of the toes' separation along the walking direction, times 120),
     ``stride_length`` (m, speed / stride frequency), ``bob`` (m, std of the root
-    height), ``sway`` (m, std of the root's lateral offset from the low-passed path),
+    height), ``bob_about_floor`` (m, the same about the root height's plane over the
+    ground: a sloping capture floor left out), ``sway`` (m, std of the root's lateral offset from the low-passed path),
     ``lean_into_turns`` (deg, root -> lower neck tilt toward the turn centre over frames
     turning faster than 0.3 rad/s; ``None`` on a trial without such a turn, and averaged
     over the trials that have one), ``foot_skate`` (the project's measure, as above) and

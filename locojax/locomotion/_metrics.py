@@ -226,6 +226,8 @@ class GaitStatistics:
             oscillation is not a walking stride, and the cadence is not a measurement.
         stride_length: ``speed / stride_frequency`` (m per stride, two steps).
         bob: standard deviation of the root height (m).
+        bob_about_floor: standard deviation of the root height about the plane that
+            best fits it over the main path (m): ``bob`` without a sloping floor's rise.
         sway: standard deviation of the root's lateral offset from the main path (m).
         lean_left_turns, lean_right_turns: mean lean (deg, positive = into the turn) over
             the frames turning left / right faster than ``TURN_RATE``; ``None`` when fewer
@@ -247,6 +249,7 @@ class GaitStatistics:
     stride_peak_in_band: bool
     stride_length: float
     bob: float
+    bob_about_floor: float
     sway: float
     lean_left_turns: float | None
     lean_right_turns: float | None
@@ -271,6 +274,22 @@ def _box_lowpass(x: np.ndarray, fps: float, seconds: float = 1.0) -> np.ndarray:
     kernel = np.ones(k) / k
     padded = np.pad(x, ((k, k), (0, 0)), mode="edge")
     return np.stack([np.convolve(padded[:, i], kernel, "same") for i in range(x.shape[1])], 1)[k:-k]
+
+
+#: Extent (m) below which `_about_plane` fits no slope along a direction: a straight walk
+#: spans a few centimetres across its path, which a least-squares plane would tilt to
+#: follow any height change that moves with the sway.
+FLOOR_RIDGE_M = 0.1
+
+
+def _about_plane(height: np.ndarray, ground: np.ndarray) -> np.ndarray:
+    """``height`` (T,) about its plane ``a + s . (ground - mean)`` over ``ground`` (T, 2):
+    least squares with a ridge of ``T FLOOR_RIDGE_M^2`` on the slope ``s``, so that only
+    directions the walk spans by more than about ``FLOOR_RIDGE_M`` are fitted."""
+    g = ground - ground.mean(axis=0)
+    h = height - height.mean()
+    slope = np.linalg.solve(g.T @ g + len(h) * FLOOR_RIDGE_M**2 * np.eye(2), g.T @ h)
+    return h - g @ slope
 
 
 def _find_pair(names, candidates, what):
@@ -424,6 +443,14 @@ def gait_statistics(
       is outside the band and the in-band maximum is only its skirt.
     - **stride length** (m): speed / ``f``.
     - **bob** (m): standard deviation of the root height.
+    - **bob_about_floor** (m): standard deviation of ``h_t - (a + b m_x + c m_z)``, the
+      root height ``h`` about the least-squares plane over the main path's ground
+      position ``m_t`` (the floor): on level ground about ``bob``, on a sloping capture
+      floor without its rise (CMU subject 07's root rises 18-22 mm per metre walked,
+      which puts 20 of its 22-29 mm of ``bob`` there). The plane is fitted with a ridge
+      (`FLOOR_RIDGE_M`): a straight walk spans only its sway across the path, and an
+      unregularised plane would tilt that way to take the part of the bob that moves
+      with the sway.
     - **sway** (m): standard deviation of ``(root_t - m_t) . n_t`` with
       ``n_t = (-d_z, d_x)`` the lateral direction.
     - **lean into turns** (deg): turn rate ``dpsi/dt`` of the heading
@@ -475,6 +502,7 @@ def gait_statistics(
         stride_peak_in_band=in_band,
         stride_length=speed / f_stride,
         bob=float(root[:, 1].std()),
+        bob_about_floor=float(_about_plane(root[:, 1], main).std()),
         sway=float(sway.std()),
         lean_left_turns=lean[0],
         lean_right_turns=lean[1],
