@@ -280,7 +280,9 @@ _TEMP_BYTES = {
 #: mmap threshold (32 MiB at most) afresh on every call, so such a call touches every page
 #: of them anew: minor page faults, about 3 us per 4 KiB page here (64 ten-second paths,
 #: Euler output, one vmap: 11 thousand a call, a fifth of its time). Below the threshold
-#: glibc reuses the block from call to call.
+#: glibc can reuse the block from call to call; whether it does depends on the heap's
+#: history (three of eight fresh processes with exp-map output still mapped their 25.8 MB
+#: block afresh on every call: benchmarks/results/synthesis_cpu.md, run 10).
 _CPU_TEMP_BUDGET = 28 * 2**20
 
 
@@ -405,7 +407,7 @@ def synthesize_batch(
 
     On a CPU a call computes as many paths per device at a time (``lax.map``, a power of
     two) as keep XLA's temporaries under 28 MiB, below glibc's mmap threshold, so that
-    they are reused from call to call instead of mapped afresh (10 s paths at 120 Hz,
+    glibc can reuse them from call to call instead of mapping them afresh (10 s paths at 120 Hz,
     float32: 64 with exp-map output, 32 with Euler angles, 16 with the clean-up). Results
     the same; at 64 paths, fresh processes, 1.32x faster with Euler angles than one vmap,
     1.18x with quaternions, 1.70x with positions, 1.19x with the clean-up (measured).

@@ -127,8 +127,8 @@ def evaluate(model: LocomotionModel, motions: Sequence[Motion], *, fit_seconds: 
     frequency of the toes' separation along the walking direction, times 120),
     ``stride_length`` (m, speed / stride frequency), ``bob`` (m, std of the root
     height), ``bob_about_floor`` (m, the same about the root height's plane over the
-    ground: a sloping capture floor left out), ``sway`` (m, std of the root's lateral offset from the low-passed path),
-    ``lean_into_turns`` (deg, root -> lower neck tilt toward the turn centre over frames
+    ground: a sloping capture floor left out), ``sway`` (m, std of the root's lateral
+    offset from the low-passed path), ``lean_into_turns`` (deg, root -> lower neck tilt toward the turn centre over frames
     turning faster than 0.3 rad/s; ``None`` on a trial without such a turn, and averaged
     over the trials that have one), ``foot_skate`` (the project's measure, as above) and
     ``skate_gmd`` (the GMD skating ratio: a toe below 5 cm in two adjacent frames whose
