@@ -25,9 +25,11 @@ model walking the trial's main path as an artificial path, beside the recording'
 phase, speed and lateral acceleration could explain at best, with no dynamics: each
 chain's joint angles regressed (least squares) on the harmonics [1, cos k phi, sin k phi],
 k <= 3, of the legs' own stride phase (the recorded one, not an estimate from the path),
-each times 1, the speed and the bounded lateral acceleration (27 features), fitted on
+each times 1, the speed and the bounded lateral acceleration (21 columns), fitted on
 the other fourteen trials ("across trials": what generalises), and on the held-out trial
-itself ("own fit": how much of it those inputs can describe at all).
+itself ("own fit": how much of it those inputs can describe at all). A second table adds more
+inputs computable from any path (`CEILING_INPUTS`: the lateral acceleration ahead and
+behind, the forward acceleration, squares), across trials only.
 
     python benchmarks/gait.py [--model PATH] [--data DIR] [--seconds 60] [--reference 16 07] [--loo] [--presets heading paper] [--ceiling]
 
@@ -338,13 +340,59 @@ def loo(recs: dict, presets, held_out=None) -> None:
                   + " | ".join(f"{v:.1f}" for v in chains.values()) + f" | {gait} | |", flush=True)
 
 
-def _ceiling_features(sig) -> np.ndarray:
+def _shift(x: np.ndarray, seconds: float, fps: float) -> np.ndarray:
+    """``x`` (time, ...) moved ``seconds`` earlier (positive: the value that far ahead),
+    the ends held."""
+    k = int(round(seconds * fps))
+    if k > 0:
+        return np.concatenate([x[k:], np.repeat(x[-1:], k, axis=0)])
+    if k < 0:
+        return np.concatenate([np.repeat(x[:1], -k, axis=0), x[:k]])
+    return x
+
+
+#: Input sets of the ceiling's second table: each multiplies the harmonics [1, cos k phi,
+#: sin k phi] (k <= 3); "base" is the ceiling's own (1, speed, lateral acceleration).
+CEILING_INPUTS = {
+    "base": (),
+    "+ lateral acceleration 0.5 s and 1 s ahead": ("ahead",),
+    "+ lateral acceleration 0.5 s behind": ("behind",),
+    "+ forward acceleration": ("acc",),
+    "+ lateral acceleration squared": ("lat2",),
+    "+ speed squared": ("v2",),
+    "+ all of the above but behind": ("ahead", "acc", "lat2", "v2"),
+}
+
+
+def _ceiling_features(sig, extra=()) -> np.ndarray:
     h = [np.ones_like(sig.phase)]
     for k in range(1, 4):
         h += [np.cos(k * sig.phase), np.sin(k * sig.phase)]
     H = np.stack(h, axis=1)
     lateral = np.clip(sig.speed * sig.turn, -MAX_LATERAL_ACCELERATION, MAX_LATERAL_ACCELERATION)[:, None]
-    return np.concatenate([H, H * sig.speed[:, None], H * lateral], axis=1)
+    cols = [H, H * sig.speed[:, None], H * lateral]
+    if "ahead" in extra:
+        cols += [H * _shift(lateral, 0.5, sig.fps), H * _shift(lateral, 1.0, sig.fps)]
+    if "behind" in extra:
+        cols += [H * _shift(lateral, -0.5, sig.fps)]
+    if "acc" in extra:
+        cols += [H * (np.gradient(sig.speed) * sig.fps)[:, None]]
+    if "lat2" in extra:
+        cols += [H * lateral**2]
+    if "v2" in extra:
+        cols += [H * sig.speed[:, None] ** 2]
+    return np.concatenate(cols, axis=1)
+
+
+def _across_trials(sig: dict, X: dict, held: str) -> list:
+    """VAF per chain of the held-out trial, the map fitted (least squares) on the others."""
+    train = [n for n in sig if n != held]
+    out = []
+    for c in range(5):
+        W = np.linalg.lstsq(np.concatenate([X[n] for n in train]),
+                            np.concatenate([sig[n].chains[c] for n in train]), rcond=None)[0]
+        out.append(chain_vaf(sig[held].chains[c], X[held] @ W))
+    return out
 
 
 def ceiling(recs: dict) -> None:
@@ -357,12 +405,9 @@ def ceiling(recs: dict) -> None:
     print("|" + "---|" * 14)
     rows = []
     for held in names:
-        train = [n for n in names if n != held]
-        across, own = [], []
+        across = _across_trials(sig, X, held)
+        own = []
         for c in range(5):
-            W = np.linalg.lstsq(np.concatenate([X[n] for n in train]),
-                                np.concatenate([sig[n].chains[c] for n in train]), rcond=None)[0]
-            across.append(chain_vaf(sig[held].chains[c], X[held] @ W))
             W = np.linalg.lstsq(X[held], sig[held].chains[c], rcond=None)[0]
             own.append(chain_vaf(sig[held].chains[c], X[held] @ W))
         rows.append((held, np.mean(across), np.mean(own)))
@@ -372,6 +417,16 @@ def ceiling(recs: dict) -> None:
         sel = [r for r in rows if group == "all" or SUBJECT_16[r[0]].startswith(group)]
         print(f"| **mean, {group}** | {len(sel)} trials | **{np.mean([r[1] for r in sel]):.1f}** |" + " |" * 5
               + f" **{np.mean([r[2] for r in sel]):.1f}** |" + " |" * 5)
+
+    print("\n## Static ceiling across trials with more inputs (each times the harmonics): mean VAF of the held-out trials\n")
+    print("| inputs | columns | all | straight | veer | turn |")
+    print("|---|---|---|---|---|---|")
+    for label, extra in CEILING_INPUTS.items():
+        Xe = {n: _ceiling_features(sig[n], extra) for n in names}
+        vaf = {n: np.mean(_across_trials(sig, Xe, n)) for n in names}
+        means = [np.mean([v for n, v in vaf.items() if g == "all" or SUBJECT_16[n].startswith(g)])
+                 for g in ("all", "straight", "veer", "turn")]
+        print(f"| {label} | {Xe[names[0]].shape[1]} | " + " | ".join(f"{m:.1f}" for m in means) + " |", flush=True)
 
 
 def main(argv=None):
