@@ -403,7 +403,7 @@ def synthesize_batch(
     call computes at a time, below, 22-29 MiB; elsewhere one chunk's, about 0.6 KiB per
     float32 character-frame with Euler output, 1.5 KiB with the clean-up), so use e.g.
     ``chunk=64`` for thousands of paths (8192 paths of 10 s, Euler output, clean-up on:
-    peak resident memory 3.87 GiB on a CPU, of which the output is 2.6 GiB; measured).
+    peak resident memory 3.84 GiB on a CPU, of which the output is 2.6 GiB; measured).
 
     On a CPU a call computes as many paths per device at a time (``lax.map``, a power of
     two) as keep XLA's temporaries under 28 MiB, below glibc's mmap threshold, so that
