@@ -29,7 +29,7 @@ each times 1, the speed and the bounded lateral acceleration (21 columns), fitte
 the other fourteen trials ("across trials": what generalises), and on the held-out trial
 itself ("own fit": how much of it those inputs can describe at all). A second table adds more
 inputs computable from any path (`CEILING_INPUTS`: the lateral acceleration ahead and
-behind, the forward acceleration, squares), across trials only.
+behind, the forward acceleration, squares; a ridge on the base inputs), across trials only.
 
     python benchmarks/gait.py [--model PATH] [--data DIR] [--seconds 60] [--reference 16 07] [--loo] [--presets heading paper] [--ceiling]
 
@@ -141,16 +141,35 @@ def load_recordings(data: pathlib.Path):
     return out
 
 
+def floor_rise(m) -> tuple[float, float]:
+    """How far (mm per metre walked) the root and the planted toes rise along the walk: least
+    squares slopes over the distance the root travels on the ground; the toes' over the
+    frames where each is in its lowest 15 % (the stance), both toes' slopes averaged. A
+    level floor gives about 0 for both; a sloping one about its gradient for both."""
+    pos = m.positions() * m.skeleton.metres_per_unit
+    root = pos[:, 0]
+    d = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(root[:, [0, 2]], axis=0), axis=1))])
+    toes = []
+    for name in ("ltoes", "rtoes"):
+        h = pos[:, m.skeleton.index(name), 1]
+        low = h < np.quantile(h, 0.15)
+        toes.append(np.polyfit(d[low], h[low], 1)[0])
+    return 1e3 * float(np.polyfit(d, root[:, 1], 1)[0]), 1e3 * float(np.mean(toes))
+
+
 def recorded_table(recs: dict) -> dict:
     print("\n## Recordings (AMC, all frames)\n")
-    print("| trial | kind | s | speed | cadence | stride | bob mm | bob about floor mm | sway mm | lean L | lean R | skate % | GMD % | toe accel |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("Floor rise: how far the root / the planted toes rise per metre walked (mm/m, `floor_rise`).\n")
+    print("| trial | kind | s | speed | cadence | stride | bob mm | bob about floor mm | floor rise root / toes | sway mm "
+          "| lean L | lean R | skate % | GMD % | toe accel |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     stats = {}
     for name, (kind, m) in recs.items():
         g = gait_statistics(m)
         stats[name] = (kind, g)
         print(f"| {name} | {kind} | {g.seconds:.1f} | {g.speed:.2f} | {_cad(g)} | {g.stride_length:.2f} | "
-              f"{g.bob * 1e3:.1f} | {g.bob_about_floor * 1e3:.1f} | {g.sway * 1e3:.1f} | {_f(g.lean_left_turns)} | "
+              f"{g.bob * 1e3:.1f} | {g.bob_about_floor * 1e3:.1f} | {'{:+.1f} / {:+.1f}'.format(*floor_rise(m))} | "
+              f"{g.sway * 1e3:.1f} | {_f(g.lean_left_turns)} | "
               f"{_f(g.lean_right_turns)} | {g.foot_skate * 100:.1f} | {g.skate_gmd * 100:.1f} | {g.toe_vertical_accel:.0f} |")
     return stats
 
@@ -361,6 +380,8 @@ CEILING_INPUTS = {
     "+ lateral acceleration squared": ("lat2",),
     "+ speed squared": ("v2",),
     "+ all of the above but behind": ("ahead", "acc", "lat2", "v2"),
+    "base, ridge 1e-3 x rows": ("ridge=1e-3",),
+    "base, ridge 1e-2 x rows": ("ridge=1e-2",),
 }
 
 
@@ -384,13 +405,18 @@ def _ceiling_features(sig, extra=()) -> np.ndarray:
     return np.concatenate(cols, axis=1)
 
 
-def _across_trials(sig: dict, X: dict, held: str) -> list:
-    """VAF per chain of the held-out trial, the map fitted (least squares) on the others."""
+def _across_trials(sig: dict, X: dict, held: str, ridge: float = 0.0) -> list:
+    """VAF per chain of the held-out trial, the map fitted (least squares; with ``ridge``,
+    a ridge of ``ridge`` times the rows) on the others."""
     train = [n for n in sig if n != held]
+    A = np.concatenate([X[n] for n in train])
     out = []
     for c in range(5):
-        W = np.linalg.lstsq(np.concatenate([X[n] for n in train]),
-                            np.concatenate([sig[n].chains[c] for n in train]), rcond=None)[0]
+        Y = np.concatenate([sig[n].chains[c] for n in train])
+        if ridge:
+            W = np.linalg.solve(A.T @ A + ridge * len(A) * np.eye(A.shape[1]), A.T @ Y)
+        else:
+            W = np.linalg.lstsq(A, Y, rcond=None)[0]
         out.append(chain_vaf(sig[held].chains[c], X[held] @ W))
     return out
 
@@ -422,8 +448,9 @@ def ceiling(recs: dict) -> None:
     print("| inputs | columns | all | straight | veer | turn |")
     print("|---|---|---|---|---|---|")
     for label, extra in CEILING_INPUTS.items():
+        ridge = next((float(e.split("=")[1]) for e in extra if e.startswith("ridge=")), 0.0)
         Xe = {n: _ceiling_features(sig[n], extra) for n in names}
-        vaf = {n: np.mean(_across_trials(sig, Xe, n)) for n in names}
+        vaf = {n: np.mean(_across_trials(sig, Xe, n, ridge)) for n in names}
         means = [np.mean([v for n, v in vaf.items() if g == "all" or SUBJECT_16[n].startswith(g)])
                  for g in ("all", "straight", "veer", "turn")]
         print(f"| {label} | {Xe[names[0]].shape[1]} | " + " | ".join(f"{m:.1f}" for m in means) + " |", flush=True)
