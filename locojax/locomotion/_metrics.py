@@ -473,7 +473,8 @@ def gait_statistics(
       ``|y''|``, the toe height differentiated twice by central differences
       (``np.gradient``, one-sided at the ends) times ``fps^2``.
 
-    The definitions are those of the numpy reference checker the tests compare with.
+    The definitions are those of the numpy reference checker the tests compare with
+    (``bob_about_floor`` is locojax's own; the checker has no such figure).
     For a windowed measure (e.g. cadence in the first and last 10 s) see
     `cadence_over_time`, or measure ``motion.select_frames(...)``.
     """
