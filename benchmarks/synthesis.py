@@ -14,7 +14,12 @@ Reference: the bare rollout of the same size, the five-chain cascade alone
 device), in the same process, so every ratio is taken within one run on the same load.
 It runs in one call in several ways, vmapped and ``lax.map``-ped over the streamed chunks
 and over 32 and 16 paths at a time (as `synthesize_batch` maps a call's paths on a CPU),
-and the fastest of them is the reference.
+and the fastest of them is the reference: a plain scan, one time step a scan step, as
+the product's reference is defined. Synthesis itself rolls out the lifted recursion
+(`simulate` with ``block``: 4 time steps a scan step, the outputs in one matrix product
+after the scan, each chain's from its own states), so every table also gives the bare
+rollout lifted the same way, and table 1 the ratio against it: what the rest of the
+pipeline costs beside the best linear rollout locojax has.
 
 Page faults. XLA's CPU runtime allocates each call's buffers with malloc, and glibc maps
 blocks above its mmap threshold (32 MiB at most) afresh on every call, so a call with
@@ -101,13 +106,15 @@ from locojax.locomotion import (
     load_pretrained,
     synthesize_batch,
 )
+from locojax.locomotion._batch import _SCAN_BLOCK as LIFT  # time steps per scan step of synthesis's rollout
 
 
 # ----------------------------------------------------------------------------- timing
 
 
-def bare_fn(model, chunk):
-    """The five-chain cascade alone (locojax.simulate), vmapped (``chunk`` at a time).
+def bare_fn(model, chunk, block=1):
+    """The five-chain cascade alone (locojax.simulate), vmapped (``chunk`` at a time);
+    ``block`` > 1: simulate's lifted recursion, ``block`` steps a scan step.
 
     The cascade is the one synthesis rolls out: its input is the chain input
     [PS output (3); path features] and the constant 1, as in `drive`."""
@@ -117,7 +124,7 @@ def bare_fn(model, chunk):
 
     @jax.jit
     def run(w):
-        one = lambda wb: simulate(cas, wb, x0)
+        one = lambda wb: simulate(cas, wb, x0, block=block)
         return jax.vmap(one)(w) if chunk is None else jax.lax.map(one, w, batch_size=chunk)
 
     return run, cas.ninputs
@@ -212,11 +219,16 @@ def memory_probe(B: int, frames: int, kind: str, chunk: int, cleanup: bool) -> N
 
 def row_probe(kind: str, cleanup: bool, B: int, frames: int, repeats: int) -> None:
     """Run in a fresh process: one row of table 1 alone (``kind`` an output kind, or
-    ``bare`` / ``bareN``: the bare rollout as a vmap / N paths at a time), one device;
+    ``bare`` / ``bareN``: the bare rollout as a vmap / N paths at a time, ``lifted``: the
+    bare rollout lifted as synthesis rolls out, a vmap), one device;
     print the first call's and the warm median's seconds and the faults per warm call."""
     model = load_pretrained()
     T = frames
-    if kind.startswith("bare"):
+    if kind == "lifted":
+        bare, width = bare_fn(model, None, LIFT)
+        w = jnp.asarray(np.random.default_rng(0).standard_normal((B, T, width)), jnp.float32)
+        f = lambda: bare(w)  # noqa: E731
+    elif kind.startswith("bare"):
         bare, width = bare_fn(model, int(kind[4:]) if kind[4:] else None)
         w = jnp.asarray(np.random.default_rng(0).standard_normal((B, T, width)), jnp.float32)
         f = lambda: bare(w)  # noqa: E731
@@ -230,7 +242,7 @@ def row_probe(kind: str, cleanup: bool, B: int, frames: int, repeats: int) -> No
 def fresh_table(args, B: int, T: int) -> None:
     """Table 1 again, every row alone in its own fresh process (what one user's program
     gets), ``--fresh`` rounds of all rows: the median of the processes' warm medians."""
-    rows = [("bare", False), ("bare32", False), ("bare16", False)]
+    rows = [("bare", False), ("bare32", False), ("bare16", False), ("lifted", False)]
     rows += [(k, c) for c in (False, True) for k in OUTPUT_KINDS]
     got = {r: [] for r in rows}
     for _ in range(args.fresh):
@@ -244,21 +256,24 @@ def fresh_table(args, B: int, T: int) -> None:
                 print(f"# row probe {kind} failed: {(out.stdout + out.stderr)[-2000:]}")
                 return
     med = {r: statistics.median(p["warm"] for p in v) for r, v in got.items()}
-    ref = min(med[r] for r in rows[:3])
+    ref, lifted = min(med[r] for r in rows[:3]), med[("lifted", False)]
     print(f"\n## 1b. Output kinds, batch {B} x {T} frames, every row alone in a fresh process on one core "
           f"(CPU {ONE_CPU[0]}), {args.fresh} rounds: the median over the processes of each one's warm median; "
-          "every ratio against the fastest bare rollout\n")
-    print("| output | clean-up | warm s: median (min-max) | page faults per call (median) | char-frames/s | / bare rollout |")
-    print("|---|---|---|---|---|---|")
+          "every ratio against the fastest bare rollout (a plain scan) and against the lifted one\n")
+    print("| output | clean-up | warm s: median (min-max) | page faults per call (median) | char-frames/s | / bare rollout |"
+          " / lifted bare rollout |")
+    print("|---|---|---|---|---|---|---|")
     for kind, cleanup in rows:
         v = got[(kind, cleanup)]
         w = [p["warm"] for p in v]
         name = {"bare": "bare cascade rollout (vmap)", "bare32": "bare cascade rollout (32 paths at a time)",
-                "bare16": "bare cascade rollout (16 paths at a time)"}.get(kind, kind)
-        print(f"| {name} | {'-' if kind.startswith('bare') else ('yes' if cleanup else 'no')} | "
+                "bare16": "bare cascade rollout (16 paths at a time)",
+                "lifted": f"bare cascade rollout, lifted ({LIFT} steps a scan step, vmap)"}.get(kind, kind)
+        bare = kind.startswith("bare") or kind == "lifted"
+        print(f"| {name} | {'-' if bare else ('yes' if cleanup else 'no')} | "
               f"{med[(kind, cleanup)]:.3g} ({min(w):.3g}-{max(w):.3g}) | "
               f"{statistics.median(p['faults'] for p in v):.0f} | {fmt(B * T / med[(kind, cleanup)])} | "
-              f"{ref / med[(kind, cleanup)]:.2f} |", flush=True)
+              f"{ref / med[(kind, cleanup)]:.2f} | {lifted / med[(kind, cleanup)]:.2f} |", flush=True)
 
 
 def fmt(x) -> str:
@@ -318,6 +333,8 @@ def main(argv=None):
         bare, width = bare_fn(model, c)
         w = jnp.asarray(rng.standard_normal((B, T, width)), jnp.float32)
         fns[("bare", c)] = lambda bare=bare, w=w: bare(w)
+    lifted, _ = bare_fn(model, None, LIFT)
+    fns[("bare", "lifted")] = lambda: lifted(w)
     for cleanup in (False, True):
         for kind in OUTPUT_KINDS:
             for mode, chunk in modes.items():
@@ -325,15 +342,16 @@ def main(argv=None):
                     model, sel, output=k, cleanup=c, chunk=ch, devices=devs[:1]
                 )
     res = timed(fns, args.repeats, args.budget, {k: ONE_CPU for k in fns})
-    bare_rate = max(B * T / res[("bare", c)][1] for c in variants)  # the fastest variant
+    bare_rate = max(B * T / res[("bare", c)][1] for c in variants)  # the fastest plain scan
+    lifted_rate = B * T / res[("bare", "lifted")][1]
     print(f"\n## 1. Output kinds, batch {B} x {T} frames, one device on one core (CPU {ONE_CPU[0]}): one call "
           "(output left on the device, as the bare rollout's)"
           + (f" and streamed, chunks of {modes['streamed']} into host arrays" if "streamed" in modes else "")
-          + "; every ratio against the fastest bare rollout"
+          + "; every ratio against the fastest bare rollout (a plain scan) and against the lifted one"
           + " (char-frames/s; warm medians, interleaved; CPUs busy: CPU seconds per wall second; page faults: "
           "minor faults per warm call, the fresh 4 KiB pages its buffers touched)\n")
     cols = ("| output | clean-up | one call: compile s | warm s (runs) | CPUs busy | page faults | char-frames/s |"
-            " / bare rollout |")
+            " / bare rollout | / lifted bare rollout |")
     if "streamed" in modes:
         cols += " streamed: warm s | char-frames/s | / bare rollout |"
     print(cols)
@@ -342,7 +360,8 @@ def main(argv=None):
     def cells(res, key):
         f, m, n, u, pf = res[key if key[0] == "bare" else key + ("call",)]
         rate = B * T / m
-        row = f" {max(f - m, 0):.1f} | {m:.3g} ({n}) | {u:.2f} | {pf:.0f} | {fmt(rate)} | {rate / bare_rate:.2f} |"
+        row = (f" {max(f - m, 0):.1f} | {m:.3g} ({n}) | {u:.2f} | {pf:.0f} | {fmt(rate)} | {rate / bare_rate:.2f} |"
+               f" {rate / lifted_rate:.2f} |")
         if "streamed" in modes and key[0] == "bare":
             row += " - | - | - |"
         elif "streamed" in modes:
@@ -350,8 +369,8 @@ def main(argv=None):
             row += f" {m:.3g} | {fmt(B * T / m)} | {B * T / m / bare_rate:.2f} |"
         return row
 
-    for c in variants:
-        how = "vmap" if c is None else f"{c} paths at a time"
+    for c in variants + ["lifted"]:
+        how = {None: "vmap", "lifted": f"lifted: {LIFT} steps a scan step, vmap"}.get(c, f"{c} paths at a time")
         print(f"| bare cascade rollout ({how}) | - |" + cells(res, ("bare", c)))
     for cleanup in (False, True):
         for kind in OUTPUT_KINDS:

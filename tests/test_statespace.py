@@ -10,7 +10,7 @@ import scipy.signal
 import locojax
 from locojax import StateSpace, estimate_x0, markov_parameters, simulate
 
-from helpers import random_system
+from helpers import random_system, simulate_np
 
 
 def _system(rng, n=3, m=2, p=2, scale=0.5):
@@ -95,6 +95,46 @@ def test_simulate_grad_matches_finite_differences():
     np.testing.assert_allclose(float(g_x0[1]), float((loss(model, u, x0 + e) - loss(model, u, x0 - e)) / (2 * h)), rtol=1e-6)
     e = jnp.zeros_like(u).at[5, 1].set(h)
     np.testing.assert_allclose(float(g_u[5, 1]), float((loss(model, u + e, x0) - loss(model, u - e, x0)) / (2 * h)), rtol=1e-6)
+
+
+@pytest.mark.parametrize("n, m, p, T", [(5, 2, 3, 37), (4, 0, 2, 9), (0, 2, 3, 10), (3, 2, 0, 5), (3, 1, 2, 3), (3, 1, 1, 0)])
+def test_lifted_simulate_equals_the_recursion(n, m, p, T):
+    rng = np.random.default_rng(n * 100 + m * 10 + p + T)
+    if n:
+        model = random_system(rng, n, m, p, radius=(0.9, 1.0))
+    else:  # a static map y = D u
+        model = StateSpace(np.zeros((0, 0)), np.zeros((0, m)), np.zeros((p, 0)), rng.standard_normal((p, m)))
+    u = rng.standard_normal((T, m))
+    x0 = rng.standard_normal(n)
+    ref = simulate_np(model, u, x0)
+    for block in (2, 3, 4, 8):  # T not a multiple of K, K above T
+        y = simulate(model, jnp.asarray(u), jnp.asarray(x0), block=block)
+        assert y.shape == (T, p)
+        np.testing.assert_allclose(np.asarray(y), ref, rtol=1e-11, atol=1e-11)
+
+
+def test_lifted_simulate_gradient_equals_the_recursions():
+    rng = np.random.default_rng(6)
+    model = _system(rng, n=4, m=2, p=3, scale=0.9)
+    u = jnp.asarray(rng.standard_normal((29, 2)))
+    x0 = jnp.asarray(rng.standard_normal(4))
+    target = jnp.asarray(rng.standard_normal((29, 3)))
+
+    def loss(model, u, x0, block):
+        return jnp.sum((simulate(model, u, x0, block=block) - target) ** 2)
+
+    ref = jax.grad(loss, argnums=(0, 1, 2))(model, u, x0, 1)
+    got = jax.grad(loss, argnums=(0, 1, 2))(model, u, x0, 4)
+    for a, b in zip(jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(ref)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.user_input
+@pytest.mark.parametrize("block", [0, -2, 1.5, True, "4"])
+def test_simulate_bad_block(block):
+    model = _system(np.random.default_rng(7))
+    with pytest.raises(ValueError, match="block must be a positive int"):
+        simulate(model, jnp.ones((5, 2)), block=block)
 
 
 def test_simulate_no_retrace():

@@ -300,3 +300,49 @@ def test_two_processes_write_their_shards(model, paths, tmp_path):
     np.testing.assert_allclose(np.concatenate([p["pelvis"] for p in parts]), ref["pelvis"], atol=1e-6)
     for k in range(5):
         np.testing.assert_allclose(np.concatenate([p[f"chain{k}"] for p in parts]), ref["chains"][k], atol=1e-6)
+
+
+def _random_block(rng, n, m, p):
+    from locojax import StateSpace
+    from locojax.locomotion._block import Block
+
+    A = rng.standard_normal((n, n))
+    A *= 0.95 / np.max(np.abs(np.linalg.eigvals(A)))
+    mats = (A, rng.standard_normal((n, m)), rng.standard_normal((p, n)), rng.standard_normal((p, m)))
+    vecs = (rng.standard_normal(m), rng.uniform(0.5, 2.0, m), rng.standard_normal(p), rng.standard_normal(n))
+    return Block(StateSpace(*(jnp.asarray(x) for x in mats)), *(jnp.asarray(v) for v in vecs))
+
+
+@pytest.mark.parametrize("case", ["pretrained", "every chain on the pelvis"])
+def test_cascade_outputs_equal_one_rollout(model, case):
+    """The batch's rollout (lifted, each chain from the state blocks it depends on) against
+    `simulate` of the joint system: also where PS drives every chain, so that the legs and
+    trunk depend on PS's states and the arms on the trunk's and PS's."""
+    import dataclasses
+
+    from locojax import simulate
+    from locojax.locomotion._batch import _SCAN_BLOCK, _cascade_outputs, _ps_cascade, _state_blocks
+    from locojax.locomotion._features import chain_columns
+
+    m = model
+    if case != "pretrained":
+        rng = np.random.default_rng(0)
+        preset = dataclasses.replace(m.preset, pelvis_inputs=(True,) * 5)
+        nf = preset.n_features
+        ps = _random_block(rng, 3, nf, 3)
+        chains = tuple(
+            _random_block(rng, b.model.nstates, len(chain_columns(preset, k)), b.model.noutputs)
+            for k, b in enumerate(m.chains)
+        )
+        m = dataclasses.replace(m, preset=preset, ps=ps, chains=chains)
+        assert _state_blocks(preset) == ((0,), (0, 1), (0, 2), (0, 3), (0, 3, 4), (0, 3, 5))
+    else:
+        assert _state_blocks(m.preset) == ((0,), (1,), (2,), (3,), (3, 4), (3, 5))
+    system = _ps_cascade(m, m.preset.n_features)
+    rng = np.random.default_rng(1)
+    T = 4 * _SCAN_BLOCK + 3  # not whole blocks
+    w = jnp.asarray(np.concatenate([rng.standard_normal((T, m.preset.n_features)), np.ones((T, 1))], axis=1))
+    x0 = jnp.asarray(rng.standard_normal(system.nstates))
+    ref = np.asarray(simulate(system, w, x0))
+    got = np.concatenate([np.asarray(y) for y in _cascade_outputs(m, system, w, x0)], axis=1)
+    np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10)

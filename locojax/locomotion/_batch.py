@@ -1,6 +1,7 @@
 """Batch synthesis: many artificial paths in one jitted call, in the output kind asked for.
 
-The pipeline per path is `drive` (gait generator, PS, the five-chain cascade), the
+The pipeline per path is `drive` (gait generator, PS, the five-chain cascade: one linear
+system rolled out by the lifted recursion, four time steps a scan step), the
 optional foot-plant clean-up (`clean_chain_rotations`, on the legs only) and one
 conversion of every joint rotation into the requested kind; the batch is ``jax.vmap``
 over paths and ``jax.shard_map`` over the local devices (a one-axis ``Mesh`` named
@@ -23,12 +24,12 @@ from .. import rotations as _rot
 from ._footplant import FootplantOptions, _fk, clean_chain_rotations, cleanup_options
 from ._model import LocomotionModel
 from .. import _checks
-from .._statespace import StateSpace, simulate
+from .._statespace import StateSpace, _lifted_maps, _lifted_states
 from ._block import affine
 from ._features import from_heading_frame, path_features, pelvis_rotation
 from ._gait import path_speed_turn
 from ._paths import heading_from_path
-from ._synthesis import _split_outputs, _with_one, chain_cascade, check_speed, drive, euler_orders
+from ._synthesis import _with_one, chain_cascade, check_speed, drive, euler_orders
 
 #: Output kinds of `synthesize_batch`, cheapest first: the cascade's exp-maps as they come,
 #: unit quaternions (one sin/cos pair per joint), Euler angles in each joint's BVH order
@@ -186,6 +187,52 @@ def _ps_cascade(model: LocomotionModel, n_features: int) -> StateSpace:
     return StateSpace(A, B, C, D)
 
 
+#: Time steps per scan step of the batch's rollout, the lifted recursion of `simulate`
+#: with ``block``: 4 was fastest of 2-8 (64 paths of 1200 frames, float32, one core: the
+#: joint system's rollout 6.2 ms, 7.4 at 2, 8.5 at 8, 12.9 plain; measured).
+_SCAN_BLOCK = 4
+_HIGHEST = jax.lax.Precision.HIGHEST  # float32 products in full precision on every device
+
+
+def _state_blocks(preset) -> tuple[tuple[int, ...], ...]:
+    """Per output group of `_ps_cascade` (PS, S1..S5) the state blocks (0 PS, 1..5 the
+    chains) its outputs depend on: the group's own and, transitively, those that drive it
+    (PS drives the chains with ``pelvis_inputs`` among S1..S3, the trunk S3 the arms with
+    ``pelvis_inputs``, through the lower neck). The other blocks of C A^i are zero."""
+    drivers = {0: ()}
+    for k in range(5):
+        if k < 3:
+            drivers[k + 1] = (0,) if preset.pelvis_inputs[k] else ()
+        else:
+            drivers[k + 1] = (3,) if preset.pelvis_inputs[k] else ()
+
+    def deps(b):
+        return {b}.union(*(deps(d) for d in drivers[b]))
+
+    return tuple(tuple(sorted(deps(b))) for b in range(6))
+
+
+def _cascade_outputs(model: LocomotionModel, system: StateSpace, w, x0) -> list:
+    """`simulate` of `_ps_cascade` (lifted, `_SCAN_BLOCK` steps at a time), each output
+    group (PS, S1..S5) computed on its own from the state blocks it depends on
+    (`_state_blocks`): C is block-sparse, and the groups come out as separate arrays
+    without slicing one output."""
+    T, K = w.shape[0], _SCAN_BLOCK
+    xs, ub = _lifted_states(system, w, x0, K)
+    O, L = _lifted_maps(system, K, x0.dtype)
+    sizes = [model.ps.model.nstates] + [b.model.nstates for b in model.chains]
+    starts = np.cumsum([0] + sizes)
+    widths = [model.ps.model.noutputs] + [b.model.noutputs for b in model.chains]
+    first = np.cumsum([0] + widths)
+    p, out = first[-1], []
+    for g, blocks in enumerate(_state_blocks(model.preset)):
+        cols = np.concatenate([np.arange(starts[b], starts[b + 1]) for b in blocks])
+        rows = (np.arange(K)[:, None] * p + np.arange(first[g], first[g + 1])[None]).ravel()
+        y = jnp.dot(xs[:, cols], O[rows][:, cols].T, precision=_HIGHEST) + jnp.dot(ub, L[rows].T, precision=_HIGHEST)
+        out.append(y.reshape(-1, widths[g])[:T])
+    return out
+
+
 def _drive(model: LocomotionModel, main, pelvis_quat: bool = False):
     """`drive` of an artificial path -> (full path, pelvis rotations, five chain outputs).
 
@@ -208,15 +255,14 @@ def _drive(model: LocomotionModel, main, pelvis_quat: bool = False):
     full = main + from_heading_frame(gait.generate_zigzag(phase, speed), psi)
     feats = path_features(preset, phase, speed, turn)
     x0 = jnp.concatenate([model.ps.x0] + [b.x0 for b in model.chains])
-    y = simulate(_ps_cascade(model, feats.shape[1]), _with_one(feats), x0)
-    n_ps = model.ps.model.noutputs
+    ps_out, *outs = _cascade_outputs(model, _ps_cascade(model, feats.shape[1]), _with_one(feats), x0)
     if pelvis_quat:
-        w, x, yq, z = _rot._exp_parts(y[:, 0], y[:, 1], y[:, 2])
+        w, x, yq, z = _rot._exp_parts(ps_out[:, 0], ps_out[:, 1], ps_out[:, 2])
         s, c = _rot._sin_cos(psi / 2)  # q_yaw = (c, 0, s, 0): about +y, as `yaw_matrix`
         pelvis = (c * w - s * yq, c * x + s * z, c * yq + s * w, c * z - s * x)
     else:
-        pelvis = pelvis_rotation(preset, y[:, :n_ps], psi)
-    return full, pelvis, _split_outputs(y[:, n_ps:], model.chains)
+        pelvis = pelvis_rotation(preset, ps_out, psi)
+    return full, pelvis, tuple(outs)
 
 
 def _one_path(model: LocomotionModel, main, kind: str, cleanup: FootplantOptions | None):
@@ -268,11 +314,11 @@ def _one_path(model: LocomotionModel, main, kind: str, cleanup: FootplantOptions
 #: XLA's temporaries per float32 character-frame of a call, per output kind, without and
 #: with the clean-up (bytes; `memory_analysis` of the compiled call, 64 paths of 10 s).
 _TEMP_BYTES = {
-    "expmap": (336, 1505),
-    "quat": (616, 1505),
-    "euler": (593, 1505),
-    "matrix": (1408, 1440),
-    "positions": (3443, 3536),
+    "expmap": (368, 1501),
+    "quat": (616, 1501),
+    "euler": (580, 1501),
+    "matrix": (1408, 1432),
+    "positions": (3396, 3536),
 }
 
 #: The temporaries a call holds at a time on a CPU (``lax.map`` over its paths). XLA's CPU
@@ -282,8 +328,12 @@ _TEMP_BYTES = {
 #: Euler output, one vmap: 11 thousand a call, a fifth of its time). Below the threshold
 #: glibc can reuse the block from call to call; whether it does depends on the heap's
 #: history (three of eight fresh processes with exp-map output still mapped their 25.8 MB
-#: block afresh on every call: benchmarks/results/synthesis_cpu.md, run 10).
-_CPU_TEMP_BUDGET = 28 * 2**20
+#: block afresh on every call: benchmarks/results/synthesis_cpu.md, run 10), and the
+#: smaller the block, the fewer pages such a call touches. With the lifted rollout a call
+#: computing 16 paths at a time is as fast as one computing 64 (fresh processes, Euler
+#: output, three each: 37.7-38.6 ms at 16, 39.1-48.9 at 32; measured), so the budget is
+#: well below the threshold.
+_CPU_TEMP_BUDGET = 14 * 2**20
 
 
 def _map_paths(frames: int, kind: str, cleanup, dtype, platform: str) -> int | None:
@@ -400,17 +450,17 @@ def synthesize_batch(
     allocated once for the whole batch while the next call computes; the results equal
     those of one call. Besides that output (Euler angles: 288 B per character-frame),
     two calls' results and XLA's temporaries are live (on a CPU those of the few paths a
-    call computes at a time, below, 22-29 MiB; elsewhere one chunk's, about 0.6 KiB per
+    call computes at a time, below, 8-21 MiB; elsewhere one chunk's, about 0.6 KiB per
     float32 character-frame with Euler output, 1.5 KiB with the clean-up), so use e.g.
     ``chunk=64`` for thousands of paths (8192 paths of 10 s, Euler output, clean-up on:
     peak resident memory 3.84 GiB on a CPU, of which the output is 2.6 GiB; measured).
 
     On a CPU a call computes as many paths per device at a time (``lax.map``, a power of
-    two) as keep XLA's temporaries under 28 MiB, below glibc's mmap threshold, so that
+    two) as keep XLA's temporaries under 14 MiB, well below glibc's mmap threshold, so that
     glibc can reuse them from call to call instead of mapping them afresh (10 s paths at 120 Hz,
-    float32: 64 with exp-map output, 32 with Euler angles, 16 with the clean-up). Results
-    the same; at 64 paths, fresh processes, 1.32x faster with Euler angles than one vmap,
-    1.18x with quaternions, 1.70x with positions, 1.19x with the clean-up (measured).
+    float32: 32 with exp-map output, 16 with quaternions and Euler angles, 8 with the
+    clean-up). Results the same, and faster than one vmap in fresh processes (64 paths,
+    Euler angles: 38 ms against 60, with 12 thousand page faults a call; measured).
 
     ``devices`` (default: every local device, ``jax.local_devices()``) runs data-parallel:
     the batch axis of a one-axis ``Mesh`` named ``"batch"`` (pass one, or a device list)
