@@ -330,6 +330,33 @@ def test_two_bone_ik_reaches_and_matches_numerical_optimum(seed):
     np.testing.assert_allclose(new_knee, pose(best.x)[0], atol=1e-5)
 
 
+def test_two_bone_ik_pole_on_the_hip_target_line_turns_the_hip_minimally():
+    """A bent leg whose original knee lies nearly on the hip-target line: every swivel
+    about that line puts the knee about as near the original, so the swivel is faded out
+    (the hip turns little) instead of a 90-degree turn decided by a 4 mm offset, and tiny
+    changes of the input change the result little."""
+    l1, l2, bend = 0.45, 0.42, np.radians(20.0)
+    hip = np.zeros(3)
+    knee = hip + l1 * np.array([0.0, -1.0, 0.0])
+    ankle = knee + l2 * np.array([0.0, -np.cos(bend), np.sin(bend)])
+
+    def solve(tilt, dk=np.zeros(3)):
+        target = hip + 0.8 * np.array([np.sin(tilt), -np.cos(tilt), 0.0])  # the thigh's line, tilted sideways
+        G, K = two_bone_ik(*(jnp.asarray(x) for x in (hip, knee + dk, ankle, target)))
+        return np.asarray(G), np.asarray(K)
+
+    def angle(R):
+        return np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
+
+    G, K = solve(np.radians(0.5))
+    assert angle(G) < 30.0
+    dk = np.array([0.0, 0.0, 1e-7])  # 0.1 um
+    G2, _ = solve(np.radians(0.5), dk)
+    assert np.abs(G2 - G).max() < 100 * 1e-7  # per metre: under 50 times 1 / l1
+    # off the line the knee goes to the plane of the original knee: a swivel near 90 degrees
+    assert angle(solve(np.radians(12.0))[0]) > 80.0
+
+
 def test_two_bone_ik_unreachable_and_degenerate():
     rng = np.random.default_rng(7)
     hip, knee, ankle, l1, l2 = _random_leg(rng)

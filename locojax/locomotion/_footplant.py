@@ -698,7 +698,9 @@ def two_bone_ik(hip, knee, ankle, target, hinge=None, pole=None):
     range: an unreachable target gets a straight, or fully folded, leg pointing at it); the
     hip then turns minimally to aim the ankle at the target, and about the hip-target axis
     so that the knee lies in the plane through hip, target and ``pole`` (default: the
-    original knee), faded out for nearly straight legs (bends under ~6 degrees).
+    original knee), faded out for nearly straight legs (bends under ~6 degrees) and for a
+    pole within ~6 degrees of the hip-target line (seen from the hip), where the plane is
+    ill-defined: the hip then turns minimally.
 
     Returns ``(G, K)``: ``(..., 3, 3)`` world rotations such that the new hip world rotation
     is ``G @ W_hip`` and the new knee world rotation ``G @ K @ W_knee``; bone lengths are
@@ -734,13 +736,18 @@ def two_bone_ik(hip, knee, ankle, target, hinge=None, pole=None):
         p = thigh - (1.0 - sign)[..., None] * off
     else:
         p = pole - hip
+    p_len = _safe_norm(p)
     p = p - _dot(p, u)[..., None] * u
     k = (knee2 - hip) - _dot(knee2 - hip, u)[..., None] * u
     psi = _safe_atan2(_dot(u, _cross(k, p)), _dot(k, p))
     # the swivel plane is only defined for a bent leg: full weight once the thigh is 3 degrees
-    # off the hip-target line (a knee bend of about 6 degrees), none for a straight leg
+    # off the hip-target line (a knee bend of about 6 degrees), none for a straight leg;
+    # and the nearest knee only for a pole off that line: full weight once the pole is 6
+    # degrees off it, none on it (every swivel is then about as near, and the one taken,
+    # often near 90 degrees, would be decided by rounding errors)
     bend = _safe_norm(k) / xp.maximum(l1, _tiny(hip.dtype))
-    psi = psi * _smoothstep(bend / math.sin(math.radians(3.0)))
+    off_line = _safe_norm(p) / xp.maximum(p_len, _tiny(hip.dtype))
+    psi = psi * _smoothstep(bend / math.sin(math.radians(3.0))) * _smoothstep(off_line / math.sin(math.radians(6.0)))
     G = _axis_angle(u, psi) @ Q
     return G, K
 
