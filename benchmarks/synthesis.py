@@ -186,11 +186,13 @@ def temp_bytes(model, paths, kind, cleanup) -> tuple[int, int]:
     its paths mapped as `synthesize_batch` maps them on a CPU."""
     from locojax.locomotion._batch import _batch_jit, _map_paths
     from locojax.locomotion._footplant import cleanup_options
+    from locojax.locomotion._synthesis import ps_cascade
 
     cleanup = cleanup_options(cleanup)  # True / False -> the options `_batch_jit` takes
     inner = _map_paths(paths.shape[1], kind, cleanup, jnp.float32, "cpu")
     params, static = eqx.partition(model, eqx.is_array)
-    f = jax.jit(lambda p, x: _batch_jit(eqx.combine(p, static), x, kind, cleanup, None, jnp.float32, inner))
+    joint = ps_cascade(model, model.preset.n_features, host=True)
+    f = jax.jit(lambda p, x: _batch_jit(eqx.combine(p, static), joint, x, kind, cleanup, None, jnp.float32, inner))
     m = f.lower(params, jnp.asarray(paths, jnp.float32)).compile().memory_analysis()
     return int(m.temp_size_in_bytes), int(m.output_size_in_bytes)
 

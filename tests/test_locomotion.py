@@ -150,6 +150,50 @@ def test_chain_cascade_equals_blocks_simulated_separately(case, pretrained):
     assert rho == pytest.approx(rho_blocks, rel=1e-9)
 
 
+@pytest.mark.parametrize("speed, turn", [(0.8, 0.0), (1.6, 0.0), (1.2, 0.5)])
+def test_periodic_state_is_where_a_long_walk_settles(pretrained, speed, turn):
+    """`periodic_state` against brute force: the joint system of PS and the chains driven
+    for 60 s at a constant pace from the zero state has forgotten its start (spectral
+    radius <= 0.99) and sits at the periodic state of its last frame's phase; also the
+    same in NumPy (float64, host) and JAX, jitted."""
+    from locojax.locomotion._synthesis import _with_one, periodic_state, ps_cascade
+
+    m, fps = pretrained, pretrained.fps
+    T = int(60 * fps)
+    gait = m.gait.on_host()
+    phase = gait.generate_phase(np.full(T + 1, speed), fps)
+    w = _with_one(np.asarray(loco._features.path_features(m.preset, phase, np.full(T + 1, speed), np.full(T + 1, turn))))
+    joint = ps_cascade(m, m.preset.n_features, host=True)
+    A, B = np.asarray(joint.A), np.asarray(joint.B)
+    x = np.zeros(A.shape[0])
+    for t in range(T):
+        x = A @ x + B @ w[t]
+    ref = periodic_state(m, gait, A, B, phase[T], speed, turn)
+    assert isinstance(ref, np.ndarray) and ref.dtype == np.float64
+    np.testing.assert_allclose(ref, x, rtol=1e-8, atol=1e-8 * np.abs(x).max())
+    on_device = jax.jit(lambda p, v, r: periodic_state(m, m.gait, joint.A, joint.B, p, v, r))
+    np.testing.assert_allclose(np.asarray(on_device(phase[T], speed, turn)), ref, rtol=1e-9, atol=1e-9 * np.abs(x).max())
+
+
+def test_artificial_walk_starts_mid_stride(pretrained):
+    """Started at the periodic state, a straight walk at constant speed repeats itself
+    stride after stride from its first frame: no start-up transient in any joint."""
+    m, v = pretrained, 1.6
+    path = loco.path_from_spec("line 20", speed=v, fps=m.fps, height=float(m.pelvis_height))
+    _, _, pelvis_R, outs = loco._synthesis.drive(m, path, None, m.fps)
+    y = np.concatenate([pelvis_R.reshape(len(path), -1)] + list(outs), axis=1)
+    period = m.fps / float(m.gait.stride_frequency(v))
+    strides = 8  # the frame shift nearest to whole strides
+    shift = int(round(strides * period))
+    residual = abs(shift - strides * period) / period  # of a stride, from rounding the shift
+    d = np.abs(y[:-shift] - y[shift:]).max(axis=1)
+    # the first quarter second repeats as well as a late one (a stored initial state from
+    # a training trial left up to 50 degrees there)
+    assert residual < 0.05
+    assert d[: int(0.25 * m.fps)].max() < 1.2 * d[int(3 * m.fps) : int(4 * m.fps)].max() + 1e-6
+    assert np.degrees(d.max()) < 2.0
+
+
 # ----------------------------------------------------------------------------- persistence
 
 

@@ -321,8 +321,9 @@ def test_cascade_outputs_equal_one_rollout(model, case):
     import dataclasses
 
     from locojax import simulate
-    from locojax.locomotion._batch import _SCAN_BLOCK, _cascade_outputs, _ps_cascade, _state_blocks
+    from locojax.locomotion._batch import _SCAN_BLOCK, _cascade_outputs, _state_blocks
     from locojax.locomotion._features import chain_columns
+    from locojax.locomotion._synthesis import ps_cascade
 
     m = model
     if case != "pretrained":
@@ -338,7 +339,7 @@ def test_cascade_outputs_equal_one_rollout(model, case):
         assert _state_blocks(preset) == ((0,), (0, 1), (0, 2), (0, 3), (0, 3, 4), (0, 3, 5))
     else:
         assert _state_blocks(m.preset) == ((0,), (1,), (2,), (3,), (3, 4), (3, 5))
-    system = _ps_cascade(m, m.preset.n_features)
+    system = ps_cascade(m, m.preset.n_features)
     rng = np.random.default_rng(1)
     T = 4 * _SCAN_BLOCK + 3  # not whole blocks
     w = jnp.asarray(np.concatenate([rng.standard_normal((T, m.preset.n_features)), np.ones((T, 1))], axis=1))

@@ -25,11 +25,10 @@ from ._footplant import FootplantOptions, _fk, clean_chain_rotations, cleanup_op
 from ._model import LocomotionModel
 from .. import _checks
 from .._statespace import StateSpace, _lifted_maps, _lifted_states
-from ._block import affine
 from ._features import from_heading_frame, path_features, pelvis_rotation
 from ._gait import path_speed_turn
 from ._paths import heading_from_path
-from ._synthesis import _with_one, chain_cascade, check_speed, drive, euler_orders
+from ._synthesis import _with_one, check_speed, drive, euler_orders, periodic_state, ps_cascade, starts_mid_stride
 
 #: Output kinds of `synthesize_batch`, cheapest first: the cascade's exp-maps as they come,
 #: unit quaternions (one sin/cos pair per joint), Euler angles in each joint's BVH order
@@ -161,32 +160,6 @@ def _ancestry(parents, j):
     return out
 
 
-def _ps_cascade(model: LocomotionModel, n_features: int) -> StateSpace:
-    r"""PS and the chain cascade as one linear system on [path features; 1].
-
-    The cascade's input is w = [PS output (3); path features; 1] and PS's output is
-    C_p x_p + D_p [features; 1], so with the cascade's B = [B_0, B_f] (PS columns, the
-    rest) the joint system is block lower-triangular,
-
-        A = [[A_p, 0], [B_0 C_p, A_c]],  B = [B_p; B_0 D_p + B_f],
-        C = [[C_p, 0], [D_0 C_p, C_c]],  D = [D_p; D_0 D_p + D_f],
-
-    with the PS output first. In the heading preset the legs and trunk take no PS input
-    (B_0 = 0), so the products are exact zeros and one scan gives what two gave.
-    """
-    cas = chain_cascade(model.chains, model.neck_columns, model.preset, 3 + n_features)
-    ps = model.ps.model
-    Bp, Dp = affine(model.ps)
-    n_p, n_c = ps.A.shape[0], cas.A.shape[0]
-    top = jnp.concatenate([ps.A, jnp.zeros((n_p, n_c), ps.A.dtype)], axis=1)
-    A = jnp.concatenate([top, jnp.concatenate([cas.B[:, :3] @ ps.C, cas.A], axis=1)], axis=0)
-    B = jnp.concatenate([Bp, cas.B[:, :3] @ Dp + cas.B[:, 3:]], axis=0)
-    top = jnp.concatenate([ps.C, jnp.zeros((ps.C.shape[0], n_c), ps.C.dtype)], axis=1)
-    C = jnp.concatenate([top, jnp.concatenate([cas.D[:, :3] @ ps.C, cas.C], axis=1)], axis=0)
-    D = jnp.concatenate([Dp, cas.D[:, :3] @ Dp + cas.D[:, 3:]], axis=0)
-    return StateSpace(A, B, C, D)
-
-
 #: Time steps per scan step of the batch's rollout, the lifted recursion of `simulate`
 #: with ``block``: 4 was fastest of 2-8 (64 paths of 1200 frames, float32, one core: the
 #: joint system's rollout 6.2 ms, 7.4 at 2, 8.5 at 8, 12.9 plain; measured).
@@ -195,7 +168,7 @@ _HIGHEST = jax.lax.Precision.HIGHEST  # float32 products in full precision on ev
 
 
 def _state_blocks(preset) -> tuple[tuple[int, ...], ...]:
-    """Per output group of `_ps_cascade` (PS, S1..S5) the state blocks (0 PS, 1..5 the
+    """Per output group of `ps_cascade` (PS, S1..S5) the state blocks (0 PS, 1..5 the
     chains) its outputs depend on: the group's own and, transitively, those that drive it
     (PS drives the chains with ``pelvis_inputs`` among S1..S3, the trunk S3 the arms with
     ``pelvis_inputs``, through the lower neck). The other blocks of C A^i are zero."""
@@ -213,7 +186,7 @@ def _state_blocks(preset) -> tuple[tuple[int, ...], ...]:
 
 
 def _cascade_outputs(model: LocomotionModel, system: StateSpace, w, x0) -> list:
-    """`simulate` of `_ps_cascade` (lifted, `_SCAN_BLOCK` steps at a time), each output
+    """`simulate` of `ps_cascade` (lifted, `_SCAN_BLOCK` steps at a time), each output
     group (PS, S1..S5) computed on its own from the state blocks it depends on
     (`_state_blocks`): C is block-sparse, and the groups come out as separate arrays
     without slicing one output."""
@@ -233,13 +206,13 @@ def _cascade_outputs(model: LocomotionModel, system: StateSpace, w, x0) -> list:
     return out
 
 
-def _drive(model: LocomotionModel, main, pelvis_quat: bool = False):
+def _drive(model: LocomotionModel, joint: StateSpace | None, main, pelvis_quat: bool = False):
     """`drive` of an artificial path -> (full path, pelvis rotations, five chain outputs).
 
     In the heading preset PS is driven by the path features alone, as are the chains, so
-    PS and the cascade roll out as one system (`_ps_cascade`): one scan over time where
-    `drive` runs two. The paper's preset (PS on the absolute path, chains on the pelvis
-    exp-map) keeps `drive`. ``pelvis_quat`` (heading preset only) gives the pelvis
+    PS and the cascade roll out as one system (``joint``, the model's `ps_cascade`): one
+    scan over time where `drive` runs two, from the same initial state as `drive`. The
+    paper's preset (PS on the absolute path, chains on the pelvis exp-map) keeps `drive`. ``pelvis_quat`` (heading preset only) gives the pelvis
     rotation as quaternion components (w, x, y, z), the heading's yaw composed with PS's
     exp-map, ``q_yaw(psi) q(v)``, without the rotation matrices.
     """
@@ -254,8 +227,11 @@ def _drive(model: LocomotionModel, main, pelvis_quat: bool = False):
     phase = gait.generate_phase(speed, fps)
     full = main + from_heading_frame(gait.generate_zigzag(phase, speed), psi)
     feats = path_features(preset, phase, speed, turn)
-    x0 = jnp.concatenate([model.ps.x0] + [b.x0 for b in model.chains])
-    ps_out, *outs = _cascade_outputs(model, _ps_cascade(model, feats.shape[1]), _with_one(feats), x0)
+    if starts_mid_stride(model):  # as `drive`
+        x0 = periodic_state(model, gait, joint.A, joint.B, phase[0], speed[0], turn[0])
+    else:
+        x0 = jnp.concatenate([model.ps.x0] + [b.x0 for b in model.chains])
+    ps_out, *outs = _cascade_outputs(model, joint, _with_one(feats), x0)
     if pelvis_quat:
         w, x, yq, z = _rot._exp_parts(ps_out[:, 0], ps_out[:, 1], ps_out[:, 2])
         s, c = _rot._sin_cos(psi / 2)  # q_yaw = (c, 0, s, 0): about +y, as `yaw_matrix`
@@ -265,14 +241,14 @@ def _drive(model: LocomotionModel, main, pelvis_quat: bool = False):
     return full, pelvis, tuple(outs)
 
 
-def _one_path(model: LocomotionModel, main, kind: str, cleanup: FootplantOptions | None):
+def _one_path(model: LocomotionModel, joint, main, kind: str, cleanup: FootplantOptions | None):
     """One artificial path (T, 3) -> (full path, pelvis, five chains) in ``kind``; ``cleanup``
     the clean-up's options, None for none."""
     orders = euler_orders(model)
     # exp-map and quaternion output of the pelvis straight from quaternions (no clean-up,
     # which adjusts the pelvis as a matrix)
     pelvis_quat = cleanup is None and kind in ("expmap", "quat") and model.preset.pelvis_frame == "heading"
-    full, pelvis_R, outs = _drive(model, main, pelvis_quat)
+    full, pelvis_R, outs = _drive(model, joint, main, pelvis_quat)
     T = main.shape[0]
     v = [o.reshape(T, -1, 3) for o in outs]
     mats = [None] * len(v)  # chains known as matrices (the cleaned legs)
@@ -347,11 +323,11 @@ def _map_paths(frames: int, kind: str, cleanup, dtype, platform: str) -> int | N
     return 1 << (n.bit_length() - 1)
 
 
-def _local_batch(model, paths, kind, cleanup, chunk):
+def _local_batch(model, joint, paths, kind, cleanup, chunk):
     """The paths on one device: vmapped, ``chunk`` at a time when given."""
 
     def one(main):
-        return _one_path(model, main, kind, cleanup)
+        return _one_path(model, joint, main, kind, cleanup)
 
     if chunk is None or chunk >= paths.shape[0]:
         return jax.vmap(one)(paths)
@@ -365,16 +341,17 @@ def _cast(model, dtype):
 
 
 @eqx.filter_jit
-def _batch_jit(model, paths, kind, cleanup, mesh, dtype, chunk=None):
+def _batch_jit(model, joint, paths, kind, cleanup, mesh, dtype, chunk=None):
     """One call on ``paths`` (already in ``dtype``), ``chunk`` paths per device at a time;
-    the model is cast inside, where the casts cost nothing at run time."""
-    model = _cast(model, dtype)
+    the model and ``joint`` (its `ps_cascade`, built on the host in float64; None in the
+    paper's preset) are cast inside, where the casts cost nothing at run time."""
+    model, joint = _cast((model, joint), dtype)
     if mesh is None:
-        return _local_batch(model, paths, kind, cleanup, chunk)
-    params, static = eqx.partition(model, eqx.is_array)
+        return _local_batch(model, joint, paths, kind, cleanup, chunk)
+    params, static = eqx.partition((model, joint), eqx.is_array)
 
     def local(p, x):
-        return _local_batch(eqx.combine(p, static), x, kind, cleanup, chunk)
+        return _local_batch(*eqx.combine(p, static), x, kind, cleanup, chunk)
 
     # every device rolls out its own paths: no collective, the model replicated; the
     # scans start from replicated initial states, so the varying-axis check is off
@@ -435,7 +412,7 @@ def synthesize_batch(
     """Many characters at once: artificial paths (batch, time, 3) in metres -> a `BatchSynthesis`.
 
     One jit-compiled call rolls out the gait generator, PS and the five chains (one
-    linear system, `_ps_cascade`) for every path (as `synthesize` with ``real=False``), holds planted feet in place (``cleanup``:
+    linear system, `ps_cascade`) for every path (as `synthesize` with ``real=False``), holds planted feet in place (``cleanup``:
     True, False or a `FootplantOptions`, the same clean-up as `synthesize`, run on the legs
     inside the call) and converts each
     rotation once into ``output`` (see `OUTPUT_KINDS` and `BatchSynthesis`): choose the
@@ -485,15 +462,18 @@ def synthesize_batch(
         raise ValueError("paths must hold at least one path")
     _check_paths(model, paths)
     mesh = _mesh(devices)
+    # PS and the cascade as one system, built on the host in float64 and rounded once to
+    # ``dtype`` in the call (built in float32, its affine columns lose three digits)
+    joint = ps_cascade(model, model.preset.n_features, host=True) if model.preset.pelvis_frame == "heading" else None
     orders = euler_orders(model)
     B, n_dev = shape[0], 1 if mesh is None else mesh.size
     step = None if chunk is None else chunk * n_dev
     inner = _map_paths(shape[1], kind, cleanup, dtype, _platform(devices))
     if step is None or step >= B:
-        full, pelvis, chains = _run(model, paths, kind, cleanup, mesh, dtype, B, inner)
+        full, pelvis, chains = _run(model, joint, paths, kind, cleanup, mesh, dtype, B, inner)
         return BatchSynthesis(full, pelvis, tuple(chains), kind, orders)
     inner = chunk if inner is None else min(chunk, inner)
-    return _streamed(model, paths, kind, cleanup, mesh, dtype, chunk, inner, orders)
+    return _streamed(model, joint, paths, kind, cleanup, mesh, dtype, chunk, inner, orders)
 
 
 def _put(x, mesh, dtype, n: int):
@@ -509,11 +489,11 @@ def _put(x, mesh, dtype, n: int):
     return jax.device_put(x, NamedSharding(mesh, P("batch")))
 
 
-def _run(model, paths, kind, cleanup, mesh, dtype, B, inner):
+def _run(model, joint, paths, kind, cleanup, mesh, dtype, B, inner):
     """The whole batch in one call, ``inner`` paths per device at a time; on a mesh, padded
     to a multiple of its size."""
     n = B if mesh is None else B + (-B % mesh.size)
-    out = _batch_jit(model, _put(paths, mesh, dtype, n), kind, cleanup, mesh, dtype, inner)
+    out = _batch_jit(model, joint, _put(paths, mesh, dtype, n), kind, cleanup, mesh, dtype, inner)
     if n != B:
         out = jax.tree_util.tree_map(lambda a: a[:B], out)
     return out
@@ -527,7 +507,7 @@ def _run(model, paths, kind, cleanup, mesh, dtype, B, inner):
 _CHUNKS_PER_CALL = 2
 
 
-def _streamed(model, paths, kind, cleanup, mesh, dtype, chunk, inner, orders) -> BatchSynthesis:
+def _streamed(model, joint, paths, kind, cleanup, mesh, dtype, chunk, inner, orders) -> BatchSynthesis:
     """The batch in calls of `_CHUNKS_PER_CALL` chunks, copied into host arrays allocated
     once; each call computes ``inner`` paths per device at a time.
 
@@ -543,7 +523,7 @@ def _streamed(model, paths, kind, cleanup, mesh, dtype, chunk, inner, orders) ->
     for s in range(0, B, per_call):
         n = min(per_call, -(-(B - s) // step) * step)
         x = _put(paths[s : s + n], mesh, dtype, n)
-        out = _batch_jit(model, x, kind, cleanup, mesh, dtype, inner)
+        out = _batch_jit(model, joint, x, kind, cleanup, mesh, dtype, inner)
         if host is None:  # shapes and dtypes are known before the values
             host = jax.tree_util.tree_map(lambda a: np.empty((B,) + a.shape[1:], a.dtype), out)
         if pending is not None:

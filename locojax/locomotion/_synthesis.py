@@ -107,6 +107,112 @@ def chain_cascade(model_chains: tuple["Block", ...], neck: tuple[int, int], pres
     return StateSpace(A, B, C, D)
 
 
+def ps_cascade(model: LocomotionModel, n_features: int, host: bool = False) -> StateSpace:
+    r"""PS and the chain cascade as one linear system on [path features; 1].
+
+    The cascade's input is w = [PS output (3); path features; 1] and PS's output is
+    C_p x_p + D_p [features; 1], so with the cascade's B = [B_0, B_f] (PS columns, the
+    rest) the joint system is block lower-triangular,
+
+        A = [[A_p, 0], [B_0 C_p, A_c]],  B = [B_p; B_0 D_p + B_f],
+        C = [[C_p, 0], [D_0 C_p, C_c]],  D = [D_p; D_0 D_p + D_f],
+
+    with the PS output first. In the heading preset the legs and trunk take no PS input
+    (B_0 = 0), so the products are exact zeros and one scan gives what two gave. Its
+    state is [PS state; cascade state]. ``host``: built in NumPy (float64), no program
+    compiled.
+    """
+    ps_block, chains = (model.ps, model.chains)
+    if host:
+        ps_block, chains = jax.tree_util.tree_map(lambda a: np.asarray(a, np.float64), (ps_block, chains))
+    cas = chain_cascade(chains, model.neck_columns, model.preset, 3 + n_features)
+    ps = ps_block.model
+    Bp, Dp = affine(ps_block)
+    xp = _xp(Bp)
+    cat = xp.concatenate
+    n_p, n_c = ps.A.shape[0], cas.A.shape[0]
+    pA, pC, cA, cB, cC, cD = (xp.asarray(M) for M in (ps.A, ps.C, cas.A, cas.B, cas.C, cas.D))
+    A = cat([cat([pA, xp.zeros((n_p, n_c), pA.dtype)], axis=1), cat([cB[:, :3] @ pC, cA], axis=1)], axis=0)
+    B = cat([Bp, cB[:, :3] @ Dp + cB[:, 3:]], axis=0)
+    C = cat([cat([pC, xp.zeros((pC.shape[0], n_c), pC.dtype)], axis=1), cat([cD[:, :3] @ pC, cC], axis=1)], axis=0)
+    D = cat([Dp, cD[:, :3] @ Dp + cD[:, 3:]], axis=0)
+    return StateSpace(A, B, C, D)
+
+#: A walk starts at its periodic state (`starts_mid_stride`) when the stability bound's
+#: time constant, 1 / (1 - max_radius) frames, is at most this long: the state the first
+#: second would reach anyway (the `gait` preset, rho <= 0.99: 0.8 s at 120 Hz). With
+#: slower modes the periodic state can lie far from every trial, the DC gain of a
+#: near-integrator mode being poorly identified (a `heading` model of subject 07, rho <=
+#: 0.999, 8 s: its periodic state tilts the trunk 30 degrees on a straight walk, its
+#: trials and its walks from the stored state 4.7), so those keep the stored state.
+SETTLE_SECONDS = 1.0
+
+
+def starts_mid_stride(model: LocomotionModel) -> bool:
+    """Whether an artificial walk of ``model`` starts at `periodic_state` (heading presets
+    whose chains settle within `SETTLE_SECONDS`) rather than at the stored initial
+    states, those of the first training trial's first frame."""
+    p = model.preset
+    return p.pelvis_frame == "heading" and p.stable and 1.0 / (1.0 - p.max_radius) <= SETTLE_SECONDS * model.fps
+
+
+def periodic_state(model: LocomotionModel, gait, A, B, phase0, speed0, turn0):
+    r"""The state of the system ``A``, ``B`` (those of `ps_cascade`; ``gait`` the model's
+    `GaitModel`, on the host for NumPy) in its periodic steady state at stride phase
+    ``phase0``, walking straight on at ``speed0`` with turn rate ``turn0``: the state the
+    model settles into after a few seconds at that pace, and so an initial state that
+    starts a walk mid-stride, with no start-up transient.
+
+    At constant speed and turn rate the input w(phi) = [path features; 1] is a
+    trigonometric polynomial of the stride phase, w = c + sum_k Re(g_k e^{ik phi}), and the
+    phase advances by omega = 2 pi f(v) / fps a frame (`GaitModel.generate_phase`), so
+    x_{t+1} = A x_t + B w_t has the periodic solution
+
+        x(phi) = (I - A)^{-1} B c + sum_k Re((e^{ik omega} I - A)^{-1} B g_k e^{ik phi}).
+
+    c and g_k come from `path_features` itself, sampled at 2H + 1 phases (a discrete
+    Fourier transform, exact for the H harmonics); the resolvents are summed as series
+    (`_resolvents`), with no linear solve. NumPy in, NumPy out.
+    """
+    xp = _xp(A, B, phase0, speed0)
+    dtype = A.dtype
+    H = model.preset.harmonics
+    N = 2 * H + 1
+    phis = xp.arange(N, dtype=dtype) * (2 * math.pi / N)
+    ones = xp.ones((N,), dtype)
+    w = _with_one(path_features(model.preset, phis, ones * speed0, ones * turn0))  # (N, m)
+    k = xp.arange(H + 1, dtype=dtype)
+    # columns k = 0..H: (1/N) sum_j w_j e^{-ik phi_j}, doubled for k >= 1, as real and
+    # imaginary parts: Re(g_k e^{ik phi}) = a_k cos k phi + b_k sin k phi
+    scale = xp.where(k > 0, 2.0 / N, 1.0 / N)
+    c, s = xp.cos(phis[:, None] * k[None]), xp.sin(phis[:, None] * k[None])
+    g_re, g_im = (w.T @ c) * scale[None], -(w.T @ s) * scale[None]  # (m, H + 1)
+    omega = 2 * math.pi / model.fps * gait.stride_frequency(speed0)
+    h_re, h_im = _resolvents(A, B @ g_re, B @ g_im, k * omega)
+    return h_re @ xp.cos(k * phase0) - h_im @ xp.sin(k * phase0)
+
+
+#: Terms 2^16 of the resolvent series: the part left out is rho^65536 of the state, 3e-29
+#: at spectral radius 0.999 (the heading preset's bound), 1e-3 at 0.9999.
+_SERIES_DOUBLINGS = 16
+
+
+def _resolvents(A, b_re, b_im, angles):
+    r"""Columns of (e^{i a} I - A)^{-1} (b_re + i b_im), one per angle a, as real and
+    imaginary parts: for rho(A) < 1 the series e^{-ia} sum_j (e^{-ia} A)^j b, summed by
+    doubling (P_{2m} = P_m + e^{-ima} A^m P_m, with A^m squared from A). Only matrix
+    products: XLA's CPU runtime can deadlock on several linear solves in one program."""
+    xp = _xp(A, b_re)
+    p_re, p_im, Am, m = b_re, b_im, A, 1
+    for _ in range(_SERIES_DOUBLINGS):
+        c, s = xp.cos(m * angles)[None], xp.sin(m * angles)[None]  # e^{-ima} = c - i s
+        q_re, q_im = Am @ p_re, Am @ p_im
+        p_re, p_im = p_re + c * q_re + s * q_im, p_im + c * q_im - s * q_re
+        Am, m = Am @ Am, 2 * m
+    c, s = xp.cos(angles)[None], xp.sin(angles)[None]
+    return c * p_re + s * p_im, c * p_im - s * p_re
+
+
 def _with_one(u):
     xp = _xp(u)
     return xp.concatenate([u, xp.ones((u.shape[0], 1), u.dtype)], axis=1)
@@ -125,8 +231,10 @@ def drive(model: LocomotionModel, main, full, fps, n_fit: int = 0, recorded=None
     from the path's speed and adds the zig-zag; otherwise the phase is estimated from
     the recorded zig-zag ``full - main``. With
     ``recorded`` (pelvis rotations and chain outputs of a trial) the initial states of
-    PS and of the chains are fitted to its first ``n_fit`` frames (eq. 16); otherwise
-    the stored defaults are used. Returns the full path, heading, pelvis rotations and
+    PS and of the chains are fitted to its first ``n_fit`` frames (eq. 16); otherwise they
+    are the periodic steady state at the first frame's stride phase and pace where
+    `starts_mid_stride` (`periodic_state`: no start-up transient), else the stored
+    defaults. Returns the full path, heading, pelvis rotations and
     the five chain exp-map arrays. JAX-traceable (jit, vmap). On NumPy paths (and
     ``recorded``) it runs in NumPy on the host and returns NumPy arrays: the same
     formulas, and no program compiled for the path's length.
@@ -143,10 +251,17 @@ def drive(model: LocomotionModel, main, full, fps, n_fit: int = 0, recorded=None
         phase = gait.phase_from_zigzag(to_heading_frame(full - main, psi), fps)
     feats = path_features(preset, phase, speed, turn)
     ps_in = ps_input(preset, full, feats)
-    ps_x0 = None
+    ps_x0 = x0 = None
     if recorded is not None:
         target = ps_target(preset, recorded[0], psi)
         ps_x0 = model.ps.initial_state(ps_in[:n_fit], target[:n_fit])
+    elif starts_mid_stride(model):
+        # start mid-stride: the periodic steady state at the first frame's phase and pace
+        joint = ps_cascade(model, feats.shape[1], host)
+        A, B = (np.asarray(M) for M in (joint.A, joint.B)) if host else (joint.A, joint.B)
+        state = periodic_state(model, gait, A, B, phase[0], speed[0], turn[0])
+        n_p = model.ps.model.nstates
+        ps_x0, x0 = state[:n_p], state[n_p:]
     ps_out = model.ps.run(ps_in, ps_x0)
     pelvis_R = pelvis_rotation(preset, ps_out, psi)
     w = _with_one(leg_trunk_input(preset, ps_out, pelvis_R, feats))
@@ -156,14 +271,14 @@ def drive(model: LocomotionModel, main, full, fps, n_fit: int = 0, recorded=None
         if recorded is not None:
             y_rec = np.concatenate([np.asarray(c, np.float64) for c in recorded[1]], axis=1)
             x0 = x0_host(cascade.A, cascade.B, cascade.C, cascade.D, [w[:n_fit]], [y_rec[:n_fit]])[0]
-        else:
+        elif x0 is None:
             x0 = np.concatenate([np.asarray(b.x0, np.float64) for b in model.chains])
         return full, psi, pelvis_R, _split_outputs(simulate_host(cascade, w, x0), model.chains)
     cascade = chain_cascade(model.chains, model.neck_columns, preset, w.shape[1] - 1)
     if recorded is not None:
         y_rec = jnp.concatenate(recorded[1], axis=1)
         x0 = estimate_x0(cascade, w[:n_fit], y_rec[:n_fit])
-    else:
+    elif x0 is None:
         x0 = jnp.concatenate([b.x0 for b in model.chains])
     y = simulate(cascade, w, x0)
     return full, psi, pelvis_R, _split_outputs(y, model.chains)
