@@ -320,7 +320,8 @@ def synthesize(
     """A walk along ``path``: a (time, 3) pelvis path in metres sampled at the model's rate.
 
     ``real=False`` (an artificial path: line, arc, Bezier, polyline) takes the path as the
-    intended path Xbar and adds the gait generator's zig-zag; ``real=True`` (a
+    intended path Xbar and adds the gait generator's zig-zag, starting mid-stride
+    (`periodic_state`, where `starts_mid_stride`); ``real=True`` (a
     recorded pelvis path, see ``real_path_from_motion``) splits it into Xbar + Xtilde
     (eq. 19-20) and uses it as is. ``fps`` resamples the output (default: the model's).
     ``cleanup`` holds planted feet in place (`clean_footplants`: contact detection, one
