@@ -347,3 +347,41 @@ def test_cascade_outputs_equal_one_rollout(model, case):
     ref = np.asarray(simulate(system, w, x0))
     got = np.concatenate([np.asarray(y) for y in _cascade_outputs(m, system, w, x0)], axis=1)
     np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10)
+
+
+def test_phase_per_path_equals_synthesize(model, paths):
+    """``phase``: each path's first stride phase, as `synthesize(..., phase=...)`; the
+    walks differ by phase, the default is the model's ``phase0``, and a whole cycle more
+    gives the same walk (the walk starts at the periodic state of its phase)."""
+    phases = np.array([0.3, 2.0, -1.0, 4.0])
+    kw = dict(output="matrix", dtype=jnp.float64)
+    got = synthesize_batch(model, paths, phase=phases, **kw)
+    sk = model.skeleton
+    for b in range(paths.shape[0]):
+        motion = synthesize(model, paths[b], phase=float(phases[b]))
+        for (_, joints), R in zip(model.spec.chains, got.chains):
+            for j, name in enumerate(joints):
+                np.testing.assert_allclose(np.asarray(R[b, :, j]), motion.rotations[:, sk.index(name)], atol=1e-9)
+    same = synthesize_batch(model, paths[:1], phase=0.3 + 2 * np.pi, **kw)
+    np.testing.assert_allclose(np.asarray(same.chains[0][0]), np.asarray(got.chains[0][0]), atol=1e-9)
+    default = synthesize_batch(model, paths[:2], **kw)
+    explicit = synthesize_batch(model, paths[:2], phase=float(model.gait.phase0), **kw)
+    for a, b in zip(jax.tree_util.tree_leaves(default), jax.tree_util.tree_leaves(explicit)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    other = synthesize_batch(model, paths[:1], phase=0.3 + np.pi, **kw)  # half a stride on
+    assert np.abs(np.asarray(other.chains[0][0]) - np.asarray(got.chains[0][0])).max() > 0.1
+
+
+@pytest.mark.user_input
+@pytest.mark.parametrize("phase", [float("nan"), [0.0, 1.0], "1.0", True, np.zeros((4, 1))])
+def test_bad_phase(model, paths, phase):
+    with pytest.raises(ValueError, match="phase must be"):
+        synthesize_batch(model, paths, phase=phase)
+
+
+@pytest.mark.user_input
+def test_synthesize_bad_phase(model, paths):
+    with pytest.raises(ValueError, match="phase must be a finite number"):
+        synthesize(model, paths[0], phase=float("inf"))
+    with pytest.raises(ValueError, match="phase applies to artificial paths"):
+        synthesize(model, paths[0], real=True, phase=1.0)

@@ -206,7 +206,7 @@ def _cascade_outputs(model: LocomotionModel, system: StateSpace, w, x0) -> list:
     return out
 
 
-def _drive(model: LocomotionModel, joint: StateSpace | None, main, pelvis_quat: bool = False):
+def _drive(model: LocomotionModel, joint: StateSpace | None, main, phase0, pelvis_quat: bool = False):
     """`drive` of an artificial path -> (full path, pelvis rotations, five chain outputs).
 
     In the heading preset PS is driven by the path features alone, as are the chains, so
@@ -219,12 +219,12 @@ def _drive(model: LocomotionModel, joint: StateSpace | None, main, pelvis_quat: 
     preset = model.preset
     if preset.pelvis_frame != "heading":
         assert not pelvis_quat
-        full, _, pelvis_R, outs = drive(model, main, None, model.fps)
+        full, _, pelvis_R, outs = drive(model, main, None, model.fps, phase=phase0)
         return full, pelvis_R, outs
     gait, fps = model.gait, model.fps
     psi = heading_from_path(main)
     speed, turn = path_speed_turn(main, psi, fps)
-    phase = gait.generate_phase(speed, fps)
+    phase = gait.generate_phase(speed, fps, phase0)
     full = main + from_heading_frame(gait.generate_zigzag(phase, speed), psi)
     feats = path_features(preset, phase, speed, turn)
     if starts_mid_stride(model):  # as `drive`
@@ -241,14 +241,14 @@ def _drive(model: LocomotionModel, joint: StateSpace | None, main, pelvis_quat: 
     return full, pelvis, tuple(outs)
 
 
-def _one_path(model: LocomotionModel, joint, main, kind: str, cleanup: FootplantOptions | None):
-    """One artificial path (T, 3) -> (full path, pelvis, five chains) in ``kind``; ``cleanup``
-    the clean-up's options, None for none."""
+def _one_path(model: LocomotionModel, joint, main, phase0, kind: str, cleanup: FootplantOptions | None):
+    """One artificial path (T, 3) with its first stride phase -> (full path, pelvis, five
+    chains) in ``kind``; ``cleanup`` the clean-up's options, None for none."""
     orders = euler_orders(model)
     # exp-map and quaternion output of the pelvis straight from quaternions (no clean-up,
     # which adjusts the pelvis as a matrix)
     pelvis_quat = cleanup is None and kind in ("expmap", "quat") and model.preset.pelvis_frame == "heading"
-    full, pelvis_R, outs = _drive(model, joint, main, pelvis_quat)
+    full, pelvis_R, outs = _drive(model, joint, main, phase0, pelvis_quat)
     T = main.shape[0]
     v = [o.reshape(T, -1, 3) for o in outs]
     mats = [None] * len(v)  # chains known as matrices (the cleaned legs)
@@ -323,17 +323,18 @@ def _map_paths(frames: int, kind: str, cleanup, dtype, platform: str) -> int | N
     return 1 << (n.bit_length() - 1)
 
 
-def _local_batch(model, joint, paths, kind, cleanup, chunk):
-    """The paths on one device: vmapped, ``chunk`` at a time when given."""
+def _local_batch(model, joint, x, kind, cleanup, chunk):
+    """The paths and their first stride phases ``x`` on one device: vmapped, ``chunk`` at a
+    time when given."""
 
-    def one(main):
-        return _one_path(model, joint, main, kind, cleanup)
+    def one(path_phase):
+        return _one_path(model, joint, *path_phase, kind, cleanup)
 
-    if chunk is None or chunk >= paths.shape[0]:
-        return jax.vmap(one)(paths)
+    if chunk is None or chunk >= x[0].shape[0]:
+        return jax.vmap(one)(x)
     # lax.map vmaps `one` over `chunk` paths at a time, so only one chunk's intermediates
     # are live, in buffers the call allocates once
-    return jax.lax.map(one, paths, batch_size=chunk)
+    return jax.lax.map(one, x, batch_size=chunk)
 
 
 def _cast(model, dtype):
@@ -341,22 +342,23 @@ def _cast(model, dtype):
 
 
 @eqx.filter_jit
-def _batch_jit(model, joint, paths, kind, cleanup, mesh, dtype, chunk=None):
-    """One call on ``paths`` (already in ``dtype``), ``chunk`` paths per device at a time;
+def _batch_jit(model, joint, x, kind, cleanup, mesh, dtype, chunk=None):
+    """One call on ``x`` = (paths, first stride phases), already in ``dtype``, ``chunk``
+    paths per device at a time;
     the model and ``joint`` (its `ps_cascade`, built on the host in float64; None in the
     paper's preset) are cast inside, where the casts cost nothing at run time."""
     model, joint = _cast((model, joint), dtype)
     if mesh is None:
-        return _local_batch(model, joint, paths, kind, cleanup, chunk)
+        return _local_batch(model, joint, x, kind, cleanup, chunk)
     params, static = eqx.partition((model, joint), eqx.is_array)
 
-    def local(p, x):
-        return _local_batch(*eqx.combine(p, static), x, kind, cleanup, chunk)
+    def local(p, xs):
+        return _local_batch(*eqx.combine(p, static), xs, kind, cleanup, chunk)
 
     # every device rolls out its own paths: no collective, the model replicated; the
     # scans start from replicated initial states, so the varying-axis check is off
     return jax.shard_map(local, mesh=mesh, in_specs=(P(), P("batch")), out_specs=P("batch"), check_vma=False)(
-        params, paths
+        params, x
     )
 
 
@@ -408,6 +410,7 @@ def synthesize_batch(
     chunk: int | None = None,
     cleanup: bool | FootplantOptions = True,
     devices: Sequence[jax.Device] | Mesh | None = None,
+    phase: float | Float[ArrayLike, " batch"] | None = None,
 ) -> BatchSynthesis:
     """Many characters at once: artificial paths (batch, time, 3) in metres -> a `BatchSynthesis`.
 
@@ -446,8 +449,12 @@ def synthesize_batch(
     device count is padded with copies of its last path and the padding dropped. In a
     ``jax.distributed`` run, pass each process's own slice (`distributed_shard`).
 
+    ``phase`` (radians): the stride phase at each path's first frame, one number for all
+    or one per path (default: the model's ``gait.phase0`` for all, as `synthesize`), so
+    that a crowd does not step in unison, e.g. ``phase=rng.uniform(0, 2 * np.pi, B)``.
+
     ValueError for malformed paths, speeds the model cannot walk (`check_speed`, per
-    path: a host copy of ``paths``), a bad ``chunk`` or an unknown ``output``.
+    path: a host copy of ``paths``), a bad ``chunk``, ``phase`` or ``output``.
     """
     kind = _check_output(output)
     cleanup = cleanup_options(cleanup)
@@ -461,6 +468,7 @@ def synthesize_batch(
     if shape[0] < 1:
         raise ValueError("paths must hold at least one path")
     _check_paths(model, paths)
+    phases = _check_phases(model, phase, shape[0])
     mesh = _mesh(devices)
     # PS and the cascade as one system, built on the host in float64 and rounded once to
     # ``dtype`` in the call (built in float32, its affine columns lose three digits)
@@ -470,15 +478,31 @@ def synthesize_batch(
     step = None if chunk is None else chunk * n_dev
     inner = _map_paths(shape[1], kind, cleanup, dtype, _platform(devices))
     if step is None or step >= B:
-        full, pelvis, chains = _run(model, joint, paths, kind, cleanup, mesh, dtype, B, inner)
+        full, pelvis, chains = _run(model, joint, (paths, phases), kind, cleanup, mesh, dtype, B, inner)
         return BatchSynthesis(full, pelvis, tuple(chains), kind, orders)
     inner = chunk if inner is None else min(chunk, inner)
-    return _streamed(model, joint, paths, kind, cleanup, mesh, dtype, chunk, inner, orders)
+    return _streamed(model, joint, (paths, phases), kind, cleanup, mesh, dtype, chunk, inner, orders)
+
+
+def _check_phases(model, phase, B: int) -> np.ndarray:
+    """``phase`` -> (B,) float64 radians: None (``gait.phase0``), a number or B finite numbers."""
+    if phase is None:
+        return np.full(B, float(model.gait.phase0))
+    if isinstance(phase, (int, float, np.integer, np.floating)) and not isinstance(phase, bool):
+        phase = np.full(B, float(phase))
+    a = np.asarray(phase)
+    if a.shape != (B,) or a.dtype.kind not in "iuf" or not np.all(np.isfinite(a)):
+        raise ValueError(f"phase must be None, a finite number or {B} finite numbers (radians, one per path), got {phase!r}"[:300])
+    return a.astype(np.float64)
 
 
 def _put(x, mesh, dtype, n: int):
-    """Paths (n or fewer) -> the device input of one call: in ``dtype``, padded to ``n``
-    paths with copies of the last one, sharded over ``mesh``."""
+    """(paths, phases), n or fewer -> the device input of one call: in ``dtype``, padded
+    to ``n`` paths with copies of the last one, sharded over ``mesh``."""
+    return jax.tree_util.tree_map(lambda a: _put_one(a, mesh, dtype, n), x)
+
+
+def _put_one(x, mesh, dtype, n: int):
     x = np.asarray(x, dtype) if isinstance(x, np.ndarray) else jnp.asarray(x, dtype)
     pad = n - x.shape[0]
     if pad:
@@ -489,11 +513,11 @@ def _put(x, mesh, dtype, n: int):
     return jax.device_put(x, NamedSharding(mesh, P("batch")))
 
 
-def _run(model, joint, paths, kind, cleanup, mesh, dtype, B, inner):
+def _run(model, joint, x, kind, cleanup, mesh, dtype, B, inner):
     """The whole batch in one call, ``inner`` paths per device at a time; on a mesh, padded
     to a multiple of its size."""
     n = B if mesh is None else B + (-B % mesh.size)
-    out = _batch_jit(model, joint, _put(paths, mesh, dtype, n), kind, cleanup, mesh, dtype, inner)
+    out = _batch_jit(model, joint, _put(x, mesh, dtype, n), kind, cleanup, mesh, dtype, inner)
     if n != B:
         out = jax.tree_util.tree_map(lambda a: a[:B], out)
     return out
@@ -507,7 +531,7 @@ def _run(model, joint, paths, kind, cleanup, mesh, dtype, B, inner):
 _CHUNKS_PER_CALL = 2
 
 
-def _streamed(model, joint, paths, kind, cleanup, mesh, dtype, chunk, inner, orders) -> BatchSynthesis:
+def _streamed(model, joint, x, kind, cleanup, mesh, dtype, chunk, inner, orders) -> BatchSynthesis:
     """The batch in calls of `_CHUNKS_PER_CALL` chunks, copied into host arrays allocated
     once; each call computes ``inner`` paths per device at a time.
 
@@ -516,14 +540,14 @@ def _streamed(model, joint, paths, kind, cleanup, mesh, dtype, chunk, inner, ord
     chunk's temporaries are live besides the host output. The last call holds the
     remaining chunks, the last of them padded with copies of its last path.
     """
-    B = paths.shape[0]
+    B = x[0].shape[0]
     step = chunk * (1 if mesh is None else mesh.size)  # paths per chunk, all devices
     per_call = step * _CHUNKS_PER_CALL
     host = pending = None
     for s in range(0, B, per_call):
         n = min(per_call, -(-(B - s) // step) * step)
-        x = _put(paths[s : s + n], mesh, dtype, n)
-        out = _batch_jit(model, joint, x, kind, cleanup, mesh, dtype, inner)
+        part = _put(jax.tree_util.tree_map(lambda a: a[s : s + n], x), mesh, dtype, n)
+        out = _batch_jit(model, joint, part, kind, cleanup, mesh, dtype, inner)
         if host is None:  # shapes and dtypes are known before the values
             host = jax.tree_util.tree_map(lambda a: np.empty((B,) + a.shape[1:], a.dtype), out)
         if pending is not None:

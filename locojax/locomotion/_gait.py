@@ -137,11 +137,13 @@ class GaitModel(eqx.Module):
         v = xp.maximum(speed, 1e-3)
         return self.frequency_ref * (v / self.speed_ref) ** self.exponent
 
-    def generate_phase(self, speed: Float[ArrayLike, " time"], fps: float) -> Float[Array, " time"] | Float[np.ndarray, " time"]:
-        """phi_t = phase0 + sum_{s<t} 2 pi f(v_s) / fps (the oscillator's closed form)."""
+    def generate_phase(self, speed: Float[ArrayLike, " time"], fps: float, start=None) -> Float[Array, " time"] | Float[np.ndarray, " time"]:
+        """phi_t = phi_0 + sum_{s<t} 2 pi f(v_s) / fps (the oscillator's closed form);
+        phi_0 = ``start`` (rad), by default ``phase0``."""
         xp = _xp(speed, self.phase0)
         inc = 2 * math.pi * self.stride_frequency(speed) / fps
-        return self.phase0 + xp.concatenate([xp.zeros((1,), inc.dtype), xp.cumsum(inc[:-1])])
+        phi0 = self.phase0 if start is None else start
+        return phi0 + xp.concatenate([xp.zeros((1,), inc.dtype), xp.cumsum(inc[:-1])])
 
     def regressors(self, phase, speed):
         """[1, dv, z, dv z] per frame, dv = v / v_ref - 1, z the harmonic states."""

@@ -224,12 +224,13 @@ def _split_outputs(y, model_chains):
     return tuple(y[:, p[k] : p[k + 1]] for k in range(len(model_chains)))
 
 
-def drive(model: LocomotionModel, main, full, fps, n_fit: int = 0, recorded=None):
+def drive(model: LocomotionModel, main, full, fps, n_fit: int = 0, recorded=None, phase=None):
     """Path -> PS -> chains; the one pipeline synthesis and evaluation share.
 
     ``full`` None means an artificial path: the gait generator gives the stride phase
     from the path's speed and adds the zig-zag; otherwise the phase is estimated from
-    the recorded zig-zag ``full - main``. With
+    the recorded zig-zag ``full - main``; ``phase`` (rad) is the artificial walk's stride
+    phase at the first frame (None: the model's ``gait.phase0``). With
     ``recorded`` (pelvis rotations and chain outputs of a trial) the initial states of
     PS and of the chains are fitted to its first ``n_fit`` frames (eq. 16); otherwise they
     are the periodic steady state at the first frame's stride phase and pace where
@@ -245,7 +246,7 @@ def drive(model: LocomotionModel, main, full, fps, n_fit: int = 0, recorded=None
     psi = heading_from_path(main)
     speed, turn = path_speed_turn(main, psi, fps)
     if full is None:
-        phase = gait.generate_phase(speed, fps)
+        phase = gait.generate_phase(speed, fps, phase)
         full = main + from_heading_frame(gait.generate_zigzag(phase, speed), psi)
     else:
         phase = gait.phase_from_zigzag(to_heading_frame(full - main, psi), fps)
@@ -315,7 +316,7 @@ def check_speed(model: LocomotionModel, main, *, real: bool = False) -> None:
 
 def synthesize(
     model: LocomotionModel, path, *, real: bool = False, fps: float | None = None,
-    cleanup: bool | FootplantOptions = True,
+    cleanup: bool | FootplantOptions = True, phase: float | None = None,
 ) -> Motion:
     """A walk along ``path``: a (time, 3) pelvis path in metres sampled at the model's rate.
 
@@ -328,21 +329,37 @@ def synthesize(
     plant per contact, two-bone leg IK with a small root adjustment, a swing lift; bone
     lengths kept); a `FootplantOptions` chooses its settings, e.g.
     ``FootplantOptions(swing_clearance=0.0)`` keeps the model's own foot height in swing.
-    Returns a :class:`Motion` on the model's skeleton. ValueError for a malformed path
-    or speeds outside what the model can walk (`check_speed`).
+    ``phase`` (radians, artificial paths only) is the stride phase at the first frame
+    (default: the model's ``gait.phase0``, the same for every walk): walks of a crowd
+    given different phases do not step in unison.
+    Returns a :class:`Motion` on the model's skeleton. ValueError for a malformed path,
+    speeds outside what the model can walk (`check_speed`) or a bad ``phase``.
     """
     p = _checks.path("synthesize", path)
+    phase = check_phase("synthesize", phase, real)
     main, full = (split_path(p, model.fps)[0], p) if real else (p, None)
     check_speed(model, main, real=real)
     options = cleanup_options(cleanup)
-    motion = walk(model, main, full, fps)
+    motion = walk(model, main, full, fps, phase)
     return motion if options is None else clean_footplants(motion, model.spec, options=options)
 
 
-def walk(model: LocomotionModel, main, full=None, fps: float | None = None) -> Motion:
+def check_phase(name: str, phase, real: bool = False):
+    """``phase`` as a float (radians), or None: ValueError unless a finite real number
+    (and only for artificial paths)."""
+    if phase is None:
+        return None
+    if real:
+        raise ValueError(f"{name}: phase applies to artificial paths; a recorded path's phase comes from its zig-zag")
+    if isinstance(phase, bool) or not isinstance(phase, (int, float, np.integer, np.floating)) or not math.isfinite(phase):
+        raise ValueError(f"{name}: phase must be a finite number (radians), got {phase!r}")
+    return float(phase)
+
+
+def walk(model: LocomotionModel, main, full=None, fps: float | None = None, phase: float | None = None) -> Motion:
     """`synthesize` without the checks: main path (and recorded full path, or None)."""
     main = np.asarray(main, np.float64)
-    full, psi, pelvis_R, outs = drive(model, main, None if full is None else np.asarray(full, np.float64), model.fps)
+    full, psi, pelvis_R, outs = drive(model, main, None if full is None else np.asarray(full, np.float64), model.fps, phase=phase)
     return _to_motion(model, full, pelvis_R, outs, fps)
 
 
