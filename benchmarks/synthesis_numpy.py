@@ -86,6 +86,7 @@ def numpy_model(model, dtype) -> dict:
         "cascade": (f(cas.A), f(cas.B), f(cas.C), f(cas.D), np.concatenate([f(b.x0) for b in model.chains])),
         "harmonics": pre.harmonics,
         "speed_inputs": pre.speed_inputs,
+        "turn_inputs": pre.turning,
         "max_lateral": MAX_LATERAL_ACCELERATION,
         "fps": model.fps,
         "orders": euler_orders(model),
@@ -181,11 +182,14 @@ def numpy_batch(M: dict, mains: np.ndarray):
     s, c = np.sin(psi), np.cos(psi)
     off = np.stack([zig[..., 0] * s + zig[..., 1] * c, zig[..., 2], zig[..., 0] * c - zig[..., 1] * s], -1)
     full = mains + off
-    feats = np_harmonics(phase, M["harmonics"])  # path features: [z, v z, v, lateral acceleration]
+    z = np_harmonics(phase, M["harmonics"])  # path features: [z, v z, v, lateral acceleration]
+    feats = [z]
     if M["speed_inputs"]:
         v = speed[..., None]
-        lateral = np.clip(speed * turn, -M["max_lateral"], M["max_lateral"])[..., None]
-        feats = np.concatenate([feats, v * feats, v, lateral], axis=-1)
+        feats += [v * z, v]
+    if M["turn_inputs"]:
+        feats.append(np.clip(speed * turn, -M["max_lateral"], M["max_lateral"])[..., None])
+    feats = np.concatenate(feats, axis=-1)
     pA, pB, pC, pD, um, us, py, px0 = M["ps"]
     un = (feats - um) / us
     Xp = np_rollout(pA, un @ pB.T, px0)

@@ -110,3 +110,54 @@ def test_speeds_outside_the_model_are_refused():
         path = loco.path_from_spec("line 5", speed=v, fps=model.fps, height=float(model.pelvis_height))
         with pytest.raises(ValueError, match=r"identified on .* m/s and extrapolates to"):
             loco.synthesize(model, path)
+
+
+def test_zigzag_without_speed_modulation_is_the_same_at_every_speed():
+    rng = np.random.default_rng(2)
+    trials = [_synthetic_trial(rng, 1.3, 0.92, phi0=k) for k in range(3)]
+    phases, zigs, speeds = (list(x) for x in zip(*trials))
+    speeds = [s + 0.01 * rng.standard_normal(s.shape) for s in speeds]  # speed noise only
+    g = _gait.fit_gait(phases, zigs, speeds, FPS, harmonics=3, speed_modulation=False)
+    W, H = np.asarray(g.zigzag), g.harmonics
+    assert np.all(W[:, 1] == 0) and np.all(W[:, 2 + 2 * H :] == 0)
+    phase = np.linspace(0.0, 20.0, 500)
+    slow, fast = (g.on_host().generate_zigzag(phase, np.full(500, v)) for v in (0.9, 1.7))
+    np.testing.assert_array_equal(slow, fast)
+    # the [1, z] fit still reproduces the trials' zig-zag
+    np.testing.assert_allclose(g.on_host().generate_zigzag(phases[0], speeds[0]), zigs[0], atol=5e-4)
+
+
+@pytest.mark.parametrize("speed_inputs, turn_inputs", [(False, None), (True, None), (True, False), (False, True)])
+def test_path_features_hold_the_inputs_the_preset_names(speed_inputs, turn_inputs):
+    import dataclasses
+
+    from locojax.locomotion._features import MAX_LATERAL_ACCELERATION, path_features
+
+    p = dataclasses.replace(loco.PRESETS["heading"], speed_inputs=speed_inputs, turn_inputs=turn_inputs)
+    turning = speed_inputs if turn_inputs is None else turn_inputs
+    assert p.turning == turning
+    # one stored form per setting: a turn flag equal to the speed flag is kept as None
+    assert p.turn_inputs is (None if turning == speed_inputs else turning)
+    assert loco.Preset.from_dict(p.to_dict()) == p
+    assert ("turn_inputs" in p.to_dict()) == (turning != speed_inputs)
+
+    T, H = 50, p.harmonics
+    phase = np.linspace(0.0, 6.0, T)
+    speed = np.linspace(0.8, 1.6, T)
+    turn = np.linspace(-4.0, 4.0, T)
+    f = path_features(p, phase, speed, turn)
+    z = np.concatenate([np.stack([np.cos(k * phase), np.sin(k * phase)], 1) for k in range(1, H + 1)], 1)
+    want = [z]
+    if speed_inputs:
+        want += [speed[:, None] * z, speed[:, None]]
+    if turning:
+        want.append(np.clip(speed * turn, -MAX_LATERAL_ACCELERATION, MAX_LATERAL_ACCELERATION)[:, None])
+    np.testing.assert_allclose(f, np.concatenate(want, 1), atol=1e-12)
+    assert f.shape[1] == p.n_features
+
+
+def test_preset_files_written_before_turn_inputs_load_with_the_old_pairing():
+    d = loco.PRESETS["gait"].to_dict()
+    assert "turn_inputs" not in d
+    p = loco.Preset.from_dict(d)
+    assert p.speed_inputs and p.turning and p.n_features == 4 * p.harmonics + 2

@@ -582,6 +582,43 @@ def test_identified_model_synthesises_along_a_path(identified):
     _check_follows(_metres(motion), path, loco.path_length(path))
 
 
+def test_inputs_the_trials_do_not_excite_are_left_out(amc07, tmp_path):
+    """One straight walk at one speed teaches nothing about speed or turning: the model
+    is identified without those inputs (and without the zig-zag's speed modulation), and
+    walks other speeds and turns with its own gait. With them, fitted to noise and
+    normalised by its tiny spread, a one-trial model leaned tens of degrees into a turn."""
+    with pytest.warns(
+        UserWarning,
+        match=r"speeds only 1\.\d\d-1\.\d\d m/s and turn rates only up to 0\.\d\d rad/s.*identified without the "
+        r"speed inputs and the zig-zag's speed modulation and the turning input",
+    ):
+        m = loco.identify_locomotion([amc07[HELD_OUT]])
+    H = m.preset.harmonics
+    assert m.preset.name == "gait" and not m.preset.speed_inputs and not m.preset.turning
+    assert m.preset.n_features == 2 * H and m.chains[0].u_mean.shape == (2 * H,)
+    W = np.asarray(m.gait.zigzag)
+    assert np.all(W[:, 1] == 0) and np.all(W[:, 2 + 2 * H :] == 0) and np.all(W[:, 2 : 2 + 2 * H] != 0)
+    m.save(tmp_path / "one.model")
+    assert loco.LocomotionModel.load(tmp_path / "one.model").preset == m.preset
+
+    v0 = float(m.walking_speed)
+    h = float(m.pelvis_height)
+
+    def stats(spec, v):
+        path = loco.path_from_spec(spec, speed=v, fps=m.fps, height=h)
+        return loco.gait_statistics(loco.synthesize(m, path, cleanup=False), main_path=path)
+
+    own = stats("line 6", v0)
+    lo, hi = m.gait.allowed_speeds()
+    for v in (1.01 * lo, 0.99 * hi):
+        s = stats("line 6", v)
+        assert s.bob < 1.5 * own.bob and s.sway < 1.5 * own.sway, (v, s.bob, s.sway, own.bob, own.sway)
+    # lean into the turns: only the walker's own straight-walk tilt (positive = left)
+    tilt = loco.model_straight_tilt(m)
+    turns = stats("line 2; arc 2 120; line 2; arc 2 -120; line 2", v0)
+    assert abs(turns.lean_left_turns - tilt) < 2.0 and abs(turns.lean_right_turns + tilt) < 2.0, (tilt, turns)
+
+
 @pytest.mark.skipif(
     os.environ.get("LOCOJAX_SLOW_TESTS") != "1",
     reason="a second cold identification (paper preset) costs ~100 s of compilation; set LOCOJAX_SLOW_TESTS=1",

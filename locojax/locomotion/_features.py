@@ -50,21 +50,23 @@ MAX_LATERAL_ACCELERATION = 3.0
 
 def path_features(preset: Preset, phase, speed, turn):
     """Inputs the path gives the blocks: none (the paper's preset) or, heading-relative,
-    the stride harmonics z = [cos k phi, sin k phi] (k = 1..harmonics) and, with
-    ``preset.speed_inputs``, their speed modulation v z (so stride length and arm swing
-    can grow with speed), the speed v (m/s) and the lateral acceleration v * turn rate
-    (m/s^2, bounded by `MAX_LATERAL_ACCELERATION`; what leaning into a turn balances).
-    The raw turn rate is left out: at low speed it is noise, and beside the lateral
-    acceleration it only adds a nearly collinear input."""
+    the stride harmonics z = [cos k phi, sin k phi] (k = 1..harmonics); with
+    ``preset.speed_inputs`` their speed modulation v z (so stride length and arm swing
+    can grow with speed) and the speed v (m/s); with ``preset.turning`` the lateral
+    acceleration v * turn rate (m/s^2, bounded by `MAX_LATERAL_ACCELERATION`; what
+    leaning into a turn balances). The raw turn rate is left out: at low speed it is
+    noise, and beside the lateral acceleration it only adds a nearly collinear input."""
     xp = _xp(phase, speed, turn)
     if preset.pelvis_frame == "absolute":
         return xp.zeros((phase.shape[0], 0), phase.dtype)
     z = phase_features(phase, preset.harmonics)
-    if not preset.speed_inputs:
-        return z
-    v = speed[:, None]
-    lateral = xp.clip(speed * turn, -MAX_LATERAL_ACCELERATION, MAX_LATERAL_ACCELERATION)[:, None]
-    return xp.concatenate([z, v * z, v, lateral], axis=1)
+    cols = [z]
+    if preset.speed_inputs:
+        v = speed[:, None]
+        cols += [v * z, v]
+    if preset.turning:
+        cols.append(xp.clip(speed * turn, -MAX_LATERAL_ACCELERATION, MAX_LATERAL_ACCELERATION)[:, None])
+    return xp.concatenate(cols, axis=1) if len(cols) > 1 else z
 
 
 def ps_input(preset: Preset, full, feats):

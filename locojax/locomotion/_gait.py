@@ -169,9 +169,13 @@ def fit_gait(
     speeds: list[np.ndarray],
     fps: float,
     harmonics: int,
+    speed_modulation: bool = True,
 ) -> GaitModel:
     """Fit a :class:`GaitModel` to training trials: the legs' phase, the heading-frame
-    zig-zag (forward, left, up) and the speed of each trial, all numpy, time-major."""
+    zig-zag (forward, left, up) and the speed of each trial, all numpy, time-major.
+    With ``speed_modulation=False`` the zig-zag's speed columns (dv, dv z) are zero: for
+    trials at one speed, where dv is noise and its fitted coefficients would blow the
+    zig-zag up at any other speed."""
     if not phases:
         raise ValueError("fit_gait: give at least one trial")
     f = np.array([stride_frequency_of(p, fps) for p in phases])
@@ -202,7 +206,9 @@ def fit_gait(
     )
     G = np.concatenate([_regressors(np.asarray(p), np.asarray(s), v_ref, harmonics) for p, s in zip(phases, speeds)])
     Z = np.concatenate(zigzags)
-    W = np.linalg.lstsq(G, Z, rcond=None)[0].T
+    cols = np.arange(G.shape[1]) if speed_modulation else np.r_[0, 2 : 2 + 2 * harmonics]  # [1, z]
+    W = np.zeros((3, G.shape[1]))
+    W[:, cols] = np.linalg.lstsq(G[:, cols], Z, rcond=None)[0].T
 
     surge, sway = [], []
     for p, z in zip(phases, zigzags):

@@ -171,8 +171,10 @@ def identify_locomotion(
 
     Arguments:
         motions: recorded trials (BVH or AMC), one skeleton layout, one frame rate.
-        preset: ``"heading"`` (default, lower held-out error), ``"paper"`` or a
-            :class:`Preset`.
+        preset: ``"gait"`` (default), ``"heading"``, ``"paper"`` or a :class:`Preset`.
+            Speed and turning inputs that the trials do not excite are left out
+            (`MIN_SPEED_RATIO`, `MIN_TURN_RATE`, with a warning); the model's
+            ``preset`` says which it has.
         spec: the chain spec; detected from the skeleton by default.
         refine: after PO-MOESP, refine each chain by output-error minimisation on the
             training trials (``locojax.refine``), keeping the stability bound.
@@ -197,11 +199,13 @@ def identify_locomotion(
     trials = [trial_signals(m, spec) for m in motions]
     fps = trials[0].fps
     o, h, stab, rmax = preset.orders, preset.horizons, preset.stable, preset.max_radius
-    if preset.speed_inputs:
-        _warn_narrow_inputs(trials)
+    speeds_vary, turns = _excitation(trials, preset)
+    preset = dataclasses.replace(preset, speed_inputs=preset.speed_inputs and speeds_vary, turn_inputs=preset.turning and turns)
 
     say("gait (cadence law, stride phase, zig-zag)")
-    gait = fit_gait([t.phase for t in trials], [t.zigzag for t in trials], [t.speed for t in trials], fps, preset.harmonics)
+    gait = fit_gait(
+        [t.phase for t in trials], [t.zigzag for t in trials], [t.speed for t in trials], fps, preset.harmonics, speeds_vary
+    )
 
     say("PS (path -> pelvis rotations)")
     feats = [np.asarray(path_features(preset, t.phase, t.speed, t.turn)) for t in trials]
@@ -253,26 +257,36 @@ def identify_locomotion(
 
 
 #: Below these spreads over the training trials the speed and turning inputs carry no
-#: information, and the chains would extrapolate from noise on other paths.
+#: information: a chain would fit them to noise, normalised by its tiny spread, and
+#: extrapolate that on other paths (a model of one straight 1.3 m/s walk leaned 71
+#: degrees into a 2 m turn; on straight lines at other speeds its zig-zag swayed 35 mm
+#: and more), so identification leaves them out.
 MIN_SPEED_RATIO = 1.2
 MIN_TURN_RATE = 0.3  # rad/s
 
 
-def _warn_narrow_inputs(trials) -> None:
+def _excitation(trials, preset: Preset) -> tuple[bool, bool]:
+    """Whether ``trials`` vary in speed (fastest over slowest trial mean speed at least
+    `MIN_SPEED_RATIO`) and turn (some turn rate at least `MIN_TURN_RATE`), with a warning
+    that says what is left out where they do not."""
     speeds = [float(np.mean(t.speed)) for t in trials]
     turn = max(float(np.max(np.abs(t.turn))) for t in trials)
-    missing = []
-    if max(speeds) < MIN_SPEED_RATIO * min(speeds):
-        missing.append(f"speeds only {min(speeds):.2f}-{max(speeds):.2f} m/s")
-    if turn < MIN_TURN_RATE:
-        missing.append(f"turn rates only up to {turn:.2f} rad/s")
-    if missing:
+    speeds_vary, turns = max(speeds) >= MIN_SPEED_RATIO * min(speeds), turn >= MIN_TURN_RATE
+    have, left = [], []
+    if not speeds_vary:
+        have.append(f"speeds only {min(speeds):.2f}-{max(speeds):.2f} m/s")
+        left.append("the speed inputs and the zig-zag's speed modulation" if preset.speed_inputs else "the zig-zag's speed modulation")
+    if not turns and preset.turning:
+        have.append(f"turn rates only up to {turn:.2f} rad/s")
+        left.append("the turning input")
+    if left:
         warnings.warn(
-            "identify_locomotion: the trials have " + " and ".join(missing) + ", too little to learn how speed "
-            "and turning change the gait; the speed and turning inputs will extrapolate from noise. Add trials "
-            "at other speeds and with turns, or use preset='heading'",
+            f"identify_locomotion: the trials have {' and '.join(have)}, too little to learn how they change the "
+            f"gait; identified without {' and '.join(left)} (the cadence law still sets the stride rate at every "
+            "speed). Add trials at other speeds or with turns to learn them",
             stacklevel=3,
         )
+    return speeds_vary, turns
 
 
 def _writable_skeleton(sk: Skeleton) -> Skeleton:

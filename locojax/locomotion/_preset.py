@@ -19,12 +19,16 @@ class Preset:
         horizons: PO-MOESP block rows for the same six models.
         phase_inputs: per chain S1..S5, whether it is also driven by the path features
             (the stride harmonics [cos k phi, sin k phi], k = 1..harmonics, and with
-            ``speed_inputs`` the speed and turning features, see
+            ``speed_inputs`` and ``turn_inputs`` the speed and turning features, see
             ``_features.path_features``), computable from any path.
         pelvis_inputs: per chain S1..S5, whether it is driven by the PS output (S1..S3;
             the pelvis rotation) or the lower-neck output of S3 (S4, S5), as in the paper.
         harmonics: number of stride harmonics in the phase features.
-        speed_inputs: add speed and turning to the path features (heading frame only).
+        speed_inputs: add the speed and the speed-modulated harmonics to the path
+            features (heading frame only).
+        turn_inputs: add the lateral acceleration to the path features (heading frame
+            only); ``None`` (the default, and what a value equal to ``speed_inputs`` is
+            stored as) follows ``speed_inputs``. `turning` is the resolved flag.
         stable: enforce spectral radius <= ``max_radius`` on PS and S1..S5.
         max_radius: the stability bound.
     """
@@ -37,10 +41,13 @@ class Preset:
     pelvis_inputs: tuple[bool, ...] = (True,) * 5
     harmonics: int = 3
     speed_inputs: bool = False
+    turn_inputs: bool | None = None
     stable: bool = True
     max_radius: float = 0.999
 
     def __post_init__(self):
+        if self.turn_inputs == self.speed_inputs:
+            object.__setattr__(self, "turn_inputs", None)  # one form per setting; older files have none
         if self.pelvis_frame not in ("absolute", "heading"):
             raise ValueError(f"Preset.pelvis_frame must be 'absolute' or 'heading', got {self.pelvis_frame!r}")
         if len(self.phase_inputs) != 5:
@@ -51,8 +58,8 @@ class Preset:
             raise ValueError("Preset: every chain needs pelvis/neck inputs, phase inputs or both")
         if self.harmonics < 1:
             raise ValueError(f"Preset.harmonics must be >= 1, got {self.harmonics}")
-        if self.speed_inputs and self.pelvis_frame == "absolute":
-            raise ValueError("Preset: speed_inputs need pelvis_frame='heading'")
+        if (self.speed_inputs or self.turning) and self.pelvis_frame == "absolute":
+            raise ValueError("Preset: speed_inputs and turn_inputs need pelvis_frame='heading'")
         if len(self.orders) != 6 or len(self.horizons) != 6:
             raise ValueError("Preset.orders and Preset.horizons need 6 entries: PS, S1..S5")
         for n, s in zip(self.orders, self.horizons):
@@ -60,14 +67,23 @@ class Preset:
                 raise ValueError(f"Preset: each order must satisfy 1 <= order < horizon, got {n} and {s}")
 
     @property
+    def turning(self) -> bool:
+        """Whether the path features hold the lateral acceleration."""
+        return self.speed_inputs if self.turn_inputs is None else self.turn_inputs
+
+    @property
     def n_features(self) -> int:
         """Number of path-feature columns (``_features.path_features``)."""
         if self.pelvis_frame == "absolute":
             return 0
-        return 2 * self.harmonics * (2 if self.speed_inputs else 1) + (2 if self.speed_inputs else 0)
+        speed = 2 * self.harmonics + 1 if self.speed_inputs else 0
+        return 2 * self.harmonics + speed + (1 if self.turning else 0)
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        if d["turn_inputs"] is None:
+            del d["turn_inputs"]  # as files written before it existed, which older readers load
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "Preset":
