@@ -459,8 +459,12 @@ def cli():
                    "trunk's first joint: a constant and a static gain on the speed input; the other "
                    "dynamics are untouched), so the model leans alike into left and right turns. "
                    "Default: keep the subject's own posture.")
+@click.option("--spec", "spec_name", metavar="NAME|SPEC.json", default=None,
+              help="Chain spec: a shipped one (cmu_asf, cmu_bvh, cmu_motionbuilder) or a JSON file "
+                   "that splits your skeleton into the five chains (default: the shipped spec that "
+                   "fits the trials' skeleton).")
 @click.option("--out", "out", required=True, metavar="MODEL", help="Where to save the identified model.")
-def identify(files, asf, preset, refine, fps, max_order, upright, out):
+def identify(files, asf, preset, refine, fps, max_order, upright, spec_name, out):
     """Identify a locomotion model from walking trials FILE... (BVH or AMC).
 
     Every trial must have the same skeleton layout (joint names and hierarchy); bone
@@ -475,6 +479,7 @@ def identify(files, asf, preset, refine, fps, max_order, upright, out):
     """
     _check_output(out, "model file")
     identify_locomotion = loco.identify_locomotion
+    spec = None if spec_name is None else loco.chains.load_chain_spec(spec_name)
     motions = load_trials(files, asf, fps=fps)
     kwargs = {} if refine is None else {"refine": refine}
     chosen = PRESETS[preset]
@@ -486,7 +491,12 @@ def identify(files, asf, preset, refine, fps, max_order, upright, out):
     start = time.perf_counter()
     try:
         model = identify_locomotion(
-            motions, preset=chosen if max_order is not None else preset, upright=upright, progress=progress, **kwargs
+            motions,
+            preset=chosen if max_order is not None else preset,
+            spec=spec,
+            upright=upright,
+            progress=progress,
+            **kwargs,
         )
     finally:
         progress.close()

@@ -1,6 +1,7 @@
 """The command line: help, one-line errors, exit codes, no partial outputs."""
 
 import dataclasses
+import json
 import types
 
 import numpy as np
@@ -87,6 +88,52 @@ def test_identify_passes_upright(tmp_path, monkeypatch, cmu_dir, flag, upright):
     assert seen["upright"] is upright
     assert ("removed a straight-walk tilt of -0.50 deg" in result.stdout) is upright
     assert loco.LocomotionModel.load(out).upright == (record if upright else None)
+
+
+# the cgspeed "3dsMax-friendly" naming of 131_01.bvh, which no shipped spec fits
+SPEC_3DSMAX = {
+    "name": "cmu_3dsmax",
+    "pelvis": "Hips",
+    "lower_neck": "lowerneck",
+    "chains": [
+        {"name": "left_leg", "joints": ["LeftHip", "LeftKnee", "LeftAnkle", "LeftToe"]},
+        {"name": "right_leg", "joints": ["RightHip", "RightKnee", "RightAnkle", "RightToe"]},
+        {"name": "trunk", "joints": ["lowerback", "Chest", "Chest2", "lowerneck", "Neck", "Head"]},
+        {"name": "left_arm", "joints": ["LeftCollar", "LeftShoulder", "LeftElbow", "LeftWrist"]},
+        {"name": "right_arm", "joints": ["RightCollar", "RightShoulder", "RightElbow", "RightWrist"]},
+    ],
+    "dropped": ["LHipJoint", "RHipJoint", "lhand", "LFingers", "LThumb", "rhand", "RFingers", "RThumb"],
+}
+
+
+def test_identify_takes_a_chain_spec_file(tmp_path, cmu_dir):
+    trial = cmu_dir / "bvh" / "131_01.bvh"
+    out = tmp_path / "m.model"
+    result = _run(["identify", str(trial), "--out", str(out)])
+    assert result.exit_code != 0 and "no shipped chain spec fits" in one_error_line(result)
+    assert "locojax identify --spec spec.json" in one_error_line(result)
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps(SPEC_3DSMAX))
+    result = _run(["identify", str(trial), "--spec", str(spec), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    # a stylised start-walk-stop trial: the model it gives is flagged
+    assert "tilted -88 degrees sideways" in result.stderr and "speeds 0.07-1.30 m/s" in result.stderr
+    model = loco.LocomotionModel.load(out)
+    assert model.spec.name == "cmu_3dsmax"
+    assert [c[1] for c in model.spec.chains] == [tuple(c["joints"]) for c in SPEC_3DSMAX["chains"]]
+
+
+@pytest.mark.user_input
+@pytest.mark.parametrize("text, words", [(None, "neither a shipped spec"), ('{"name": 3}', "missing keys")])
+def test_identify_bad_chain_spec_is_one_line(tmp_path, cmu_dir, text, words):
+    spec = tmp_path / "spec.json"
+    if text is not None:
+        spec.write_text(text)
+    out = tmp_path / "m.model"
+    result = _run(["identify", str(cmu_dir / "bvh" / "131_01.bvh"), "--spec", str(spec), "--out", str(out)])
+    assert result.exit_code != 0
+    assert words in one_error_line(result)
+    assert not out.exists()
 
 
 @pytest.fixture

@@ -591,8 +591,9 @@ def test_inputs_the_trials_do_not_excite_are_left_out(amc07, tmp_path):
         UserWarning,
         match=r"speeds only 1\.\d\d-1\.\d\d m/s and turn rates only up to 0\.\d\d rad/s.*identified without the "
         r"speed inputs and the zig-zag's speed modulation and the turning input",
-    ):
+    ) as caught:
         m = loco.identify_locomotion([amc07[HELD_OUT]])
+    assert not any("tilted" in str(w.message) for w in caught)  # a steady walk's model
     H = m.preset.harmonics
     assert m.preset.name == "gait" and not m.preset.speed_inputs and not m.preset.turning
     assert m.preset.n_features == 2 * H and m.chains[0].u_mean.shape == (2 * H,)

@@ -28,7 +28,7 @@ from ._model import LocomotionModel
 from ._gait import fit_gait, legs_phase, path_speed_turn
 from ._paths import heading_from_path, split_path
 from ._preset import CHAIN_NAMES, DEFAULT_PRESET, PRESETS, Preset
-from ._upright import make_upright
+from ._upright import make_upright, model_straight_tilt
 
 # BVH files print the frame time with ~7 digits (0.0083333 for 120 Hz): frame times that
 # agree to 1e-4 are the same rate.
@@ -250,10 +250,30 @@ def identify_locomotion(
         preset=preset,
         frame_time=motions[0].frame_time,
     )
+    _warn_if_tilted(model, trials)
     if upright:
         say("upright (removing the straight-walk lateral tilt)")
         model = make_upright(model)
     return model
+
+
+#: Lateral tilt (deg) of a straight walk above which an identified model is suspect:
+#: models of steady walks tilt a degree or two (the shipped one 0.0 after `make_upright`,
+#: 1.0-1.3 before it for subjects 07, 16 and 35); one start-walk-stop trial gave 88.
+MAX_STRAIGHT_TILT = 10.0
+
+
+def _warn_if_tilted(model: LocomotionModel, trials) -> None:
+    tilt = model_straight_tilt(model)
+    if abs(tilt) > MAX_STRAIGHT_TILT:
+        lo, hi = np.percentile(np.concatenate([t.speed for t in trials]), [5, 95])
+        warnings.warn(
+            f"identify_locomotion: the identified model walks a straight line tilted {tilt:+.0f} degrees "
+            f"sideways (models of steady walks tilt a degree or two); the trials may not be steady walking "
+            f"(speeds {lo:.2f}-{hi:.2f} m/s within them, 5th-95th percentile) or too few for the orders. "
+            "Check a synthesised walk before using the model",
+            stacklevel=3,
+        )
 
 
 #: Below these spreads over the training trials the speed and turning inputs carry no

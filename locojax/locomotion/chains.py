@@ -48,7 +48,8 @@ _HOW_TO = (
     "{'name': ..., 'joints': [...]} objects named "
     + ", ".join(CHAIN_NAMES)
     + " in that order (the trunk must contain the lower neck and end with the head), 'dropped' lists the "
-    "remaining joints; see locojax/locomotion/specs/cmu_bvh.json for an example. Load it with "
+    "remaining joints; see locojax/locomotion/specs/cmu_bvh.json for an example. Pass it to "
+    "'locojax identify --spec spec.json', or load it with "
     "locojax.locomotion.chains.load_chain_spec('path/to/spec.json')."
 )
 
