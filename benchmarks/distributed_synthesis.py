@@ -60,8 +60,9 @@ def main(argv=None):
     specs = [f"line 1; arc 1.5 {a:.4f}; line 12" if abs(a) > 1e-3 else "line 14.5" for a in angles]
     paths = np.stack([path_from_spec(s, speed=v, fps=model.fps, height=h)[: args.frames] for s in specs])
     t0 = time.perf_counter()
+    # seeds by global path index: every character of every process varies its own way
     res = synthesize_batch(model, paths, output=args.output, dtype=getattr(jnp, args.dtype), chunk=args.chunk,
-                           cleanup=not args.no_cleanup)
+                           cleanup=not args.no_cleanup, seed=np.arange(args.paths)[part])
     d = res.to_dict()  # blocks until done
     took = time.perf_counter() - t0
     out = pathlib.Path(args.out)

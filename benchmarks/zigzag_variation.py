@@ -1,34 +1,33 @@
-"""Study: what stride-to-stride variation of the pelvis zig-zag would change (not a feature).
+"""The zig-zag's stride-to-stride variation: why the model has it, and what it changes.
 
 The gait generator's zig-zag (``GaitModel.generate_zigzag``) is periodic in the stride
-phase, so a synthesised walk repeats one stride exactly; the recordings do not. This
-script measures, on subject 16's fifteen trials (``trial_signals``):
+phase; recorded walks are not, and the model adds a seeded stationary process per axis
+(``model.variation``, ``locojax/locomotion/_variation.py``). This script prints, on
+subject 16's fifteen trials (``trial_signals``):
 
-1. per trial, the std of the vertical zig-zag (up, heading frame), of the model's pooled
-   zig-zag on the trial's own phase and speed, of the trial's own least-squares fit on
-   three harmonics of the legs' stride phase, and what six harmonics leave unexplained
-   (its std and the share of its power above ``--high-pass`` Hz);
-2. an AR(``--order``) process per axis (forward, left, up) fitted by Yule-Walker to the
-   residuals (zig-zag minus the model's), high-passed at ``--high-pass`` Hz (zero-phase
-   Butterworth, order 4) so that the path curvature leaking into the zig-zag stays out;
+1. per trial, the std of the vertical zig-zag (up, heading frame), of the model's
+   periodic zig-zag on the trial's own phase and speed, of the trial's own least-squares
+   fit on three harmonics of the legs' stride phase, and what six harmonics leave
+   unexplained (its std and the share of its power above ``HIGH_PASS_HZ``);
+2. per trial and axis, the std of the residual zig-zag (recorded minus the model's),
+   high-passed at ``HIGH_PASS_HZ``, on all frames and on the straight ones (the frames
+   the variation is fitted to), and the model's processes: stationary and innovation
+   std, largest root modulus;
 3. the benchmark walks of ``benchmarks/gait.py`` (60 s lines at 0.8, 1.2, 1.6 m/s, the
-   S-curve at 1.2 m/s) synthesised with the clean-up, as shipped and with that process's
-   output (seeds ``--seeds``) added to the generated zig-zag of the host synthesis path:
-   bob, bob about the floor plane, sway, foot skate, GMD ratio, lean into turns
-   (``gait_statistics``).
+   S-curve at 1.2 m/s) synthesised with the clean-up, without the variation
+   (``seed=None``) and with it (seeds ``--seeds``): bob, bob about the floor plane, sway,
+   foot skate, GMD ratio, lean into turns (``gait_statistics``, as ``benchmarks/gait.py``).
 
-    python benchmarks/zigzag_variation.py [--model PATH] [--data DIR] [--order 8] [--high-pass 0.7] [--seeds 0 1 2]
+    python benchmarks/zigzag_variation.py [--model PATH] [--data DIR] [--seeds 0 1 2]
 
 The data used in this project was obtained from mocap.cs.cmu.edu. The database was
 created with funding from NSF EIA-0196217.
 """
 
 import argparse
-import math
 import sys
 
 import numpy as np
-import scipy.linalg
 import scipy.signal
 
 from gait import S_CURVE, S_CURVE_SPEED, SPEEDS, SUBJECT_16, header, load_recordings
@@ -42,7 +41,8 @@ from locojax.locomotion import (
     synthesize,
     trial_signals,
 )
-from locojax.locomotion import _gait
+from locojax.locomotion._metrics import STRAIGHT_RATE
+from locojax.locomotion._variation import HIGH_PASS_HZ
 
 AXES = ("forward", "left", "up")
 
@@ -67,71 +67,48 @@ def trial_table(sig: dict, gait, high_pass: float) -> None:
               f"{100 * power[f >= high_pass].sum() / power.sum():.0f} % |")
 
 
-def fit_variation(sig: dict, gait, order: int, high_pass: float):
-    """AR coefficients (3, order) and innovation stds (3,) of the high-passed residuals."""
+def residual_table(sig: dict, gait, variation) -> None:
     fps = next(iter(sig.values())).fps
-    sos = scipy.signal.butter(4, high_pass, btype="high", fs=fps, output="sos")
-    ac = np.zeros((3, order + 1))
-    n = 0
-    for s in sig.values():
+    sos = scipy.signal.butter(4, HIGH_PASS_HZ, btype="high", fs=fps, output="sos")
+    print(f"\n## Residual zig-zag above {HIGH_PASS_HZ:g} Hz (mm, std; forward / left / up)\n")
+    print("| trial | kind | all frames | straight frames | straight share |")
+    print("|---|---|---|---|---|")
+    for name, s in sig.items():
         r = scipy.signal.sosfiltfilt(sos, s.zigzag - gait.generate_zigzag(s.phase, s.speed), axis=0)
-        n += len(r)
-        for c in range(3):
-            ac[c] += [np.dot(r[: len(r) - k, c], r[k:, c]) for k in range(order + 1)]
-    ac /= n
-    coef = np.stack([scipy.linalg.solve_toeplitz(ac[c, :order], ac[c, 1:]) for c in range(3)])
-    innov = np.sqrt(ac[:, 0] - np.sum(coef * ac[:, 1:], axis=1))
-    print(f"\n## AR({order}) per axis on the residuals above {high_pass:g} Hz (Yule-Walker, all trials pooled)\n")
-    print("| axis | residual std mm | innovation std mm | largest root modulus |")
+        keep = np.abs(s.turn) < STRAIGHT_RATE
+        fmt = lambda x: " / ".join(f"{v * 1e3:.1f}" for v in x)
+        straight = fmt(r[keep].std(0)) if keep.sum() > 1 else "n/a"
+        print(f"| {name} | {SUBJECT_16[name]} | {fmt(r.std(0))} | {straight} | {keep.mean() * 100:.0f} % |")
+    if variation is None:
+        print("\nThe model has no variation.")
+        return
+    print(f"\nThe model's processes (AR({variation.order}), fitted on the straight frames):\n")
+    print("| axis | stationary std mm | innovation std mm | largest root modulus |")
     print("|---|---|---|---|")
-    for c in range(3):
-        root = np.abs(np.roots(np.r_[1.0, -coef[c]])).max()
-        print(f"| {AXES[c]} | {math.sqrt(ac[c, 0]) * 1e3:.2f} | {innov[c] * 1e3:.2f} | {root:.3f} |")
-    return coef, innov
+    for c, sd in enumerate(variation.stationary_std()):
+        root = np.abs(np.roots(np.r_[1.0, -np.asarray(variation.ar[c])])).max()
+        print(f"| {AXES[c]} | {sd * 1e3:.2f} | {variation.std[c] * 1e3:.2f} | {root:.3f} |")
 
 
-def variation(coef, innov, frames: int, seed: int, burn: int = 512) -> np.ndarray:
-    """(frames, 3) samples of the AR processes, past their start-up transient."""
-    e = np.random.default_rng(seed).standard_normal((frames + burn, 3)) * innov
-    x = np.stack([scipy.signal.lfilter([1.0], np.r_[1.0, -coef[c]], e[:, c]) for c in range(3)], axis=1)
-    return x[burn:]
-
-
-def walks_table(model, coef, innov, seeds, seconds: float = 60.0) -> None:
-    shipped = _gait.GaitModel.generate_zigzag
-    state = {"seed": None}
-
-    def with_variation(self, phase, speed):
-        z = shipped(self, phase, speed)
-        if state["seed"] is None or not isinstance(z, np.ndarray):
-            return z
-        return z + variation(coef, innov, len(phase), state["seed"])
-
-    print("\n## Benchmark walks, clean-up on: as shipped, and with the variation (one row per seed)\n")
+def walks_table(model, seeds, seconds: float = 60.0) -> None:
+    print("\n## Benchmark walks, clean-up on: without the variation (seed none) and with it\n")
     print("| walk | seed | bob mm | bob about floor mm | sway mm | skate % | GMD % | lean L | lean R |")
     print("|---|---|---|---|---|---|---|---|---|")
     walks = [(f"line {v} m/s", f"line {v * seconds:g}", v) for v in SPEEDS] + [("S-curve", S_CURVE, S_CURVE_SPEED)]
-    _gait.GaitModel.generate_zigzag = with_variation
-    try:
-        for label, spec, v in walks:
-            path = path_from_spec(spec, speed=v, fps=model.fps, height=float(model.pelvis_height))
-            for seed in (None, *seeds):
-                state["seed"] = seed
-                g = gait_statistics(synthesize(model, path))
-                lean = ["n/a" if x is None else f"{x:.1f}" for x in (g.lean_left_turns, g.lean_right_turns)]
-                print(f"| {label} | {'none' if seed is None else seed} | {g.bob * 1e3:.1f} | "
-                      f"{g.bob_about_floor * 1e3:.1f} | {g.sway * 1e3:.1f} | {g.foot_skate * 100:.1f} | "
-                      f"{g.skate_gmd * 100:.1f} | {lean[0]} | {lean[1]} |", flush=True)
-    finally:
-        _gait.GaitModel.generate_zigzag = shipped
+    for label, spec, v in walks:
+        path = path_from_spec(spec, speed=v, fps=model.fps, height=float(model.pelvis_height))
+        for seed in (None, *seeds):
+            g = gait_statistics(synthesize(model, path, seed=seed))  # as benchmarks/gait.py
+            lean = ["n/a" if x is None else f"{x:.1f}" for x in (g.lean_left_turns, g.lean_right_turns)]
+            print(f"| {label} | {'none' if seed is None else seed} | {g.bob * 1e3:.1f} | "
+                  f"{g.bob_about_floor * 1e3:.1f} | {g.sway * 1e3:.1f} | {g.foot_skate * 100:.1f} | "
+                  f"{g.skate_gmd * 100:.1f} | {lean[0]} | {lean[1]} |", flush=True)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", default=None, help="model file (default: the pretrained model)")
     ap.add_argument("--data", default=None, help="CMU data directory (default: $LOCOJAX_CMU_DATA or ../shared/data/cmu)")
-    ap.add_argument("--order", type=int, default=8, help="AR order per axis")
-    ap.add_argument("--high-pass", type=float, default=0.7, help="residuals' high-pass cut-off (Hz)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds of the varied walks")
     args = ap.parse_args(argv)
     model = LocomotionModel.load(args.model) if args.model else load_pretrained()
@@ -142,9 +119,9 @@ def main(argv=None):
     recs = load_recordings(data)
     sig = {n: trial_signals(recs[n][1], model.spec) for n in SUBJECT_16 if n in recs}
     gait = model.gait.on_host()
-    trial_table(sig, gait, args.high_pass)
-    coef, innov = fit_variation(sig, gait, args.order, args.high_pass)
-    walks_table(model, coef, innov, args.seeds)
+    trial_table(sig, gait, HIGH_PASS_HZ)
+    residual_table(sig, gait, model.variation)
+    walks_table(model, args.seeds)
 
 
 if __name__ == "__main__":

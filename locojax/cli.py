@@ -369,9 +369,9 @@ def _model_height_speed(model, speed: float | None) -> tuple[float, float]:
 
 
 def _synthesize_to_files(
-    model, spec: str, speed, fps: float, out: str, gif: str | None, html: str | None = None, cleanup=True
+    model, spec: str, speed, fps: float, out: str, gif: str | None, html: str | None = None, cleanup=True, seed=0
 ) -> dict:
-    """``cleanup``: True, False or a `FootplantOptions`, as `synthesize` takes it."""
+    """``cleanup``: True, False or a `FootplantOptions`, and ``seed``, as `synthesize` takes them."""
     from .io import write_bvh
     from .locomotion import parse_path_spec, path_from_segments
     from .locomotion._limits import check_segments_size
@@ -383,7 +383,7 @@ def _synthesize_to_files(
     # the model steps at its own rate; the output is resampled to --fps afterwards
     path = path_from_segments(segments, speed=speed, fps=model.fps, height=height)
     with _Progress("synthesize", "walking the path") as progress:
-        motion = loco.synthesize(model, path, fps=fps, cleanup=cleanup)
+        motion = loco.synthesize(model, path, fps=fps, cleanup=cleanup, seed=seed)
         progress("writing BVH", 0.5 if gif else 0.9)
         with atomic_path(out) as tmp_bvh, _viewer_beside(html, [motion], ["synthesised"], paths=[path]):
             write_bvh(tmp_bvh, motion)
@@ -528,7 +528,12 @@ def identify(files, asf, preset, refine, fps, max_order, upright, spec_name, out
 @click.option("--swing-clearance", type=float, default=None, metavar="METRES",
               help="With the clean-up: raise each swing foot so that its toe clears the ground by this much "
                    "(default 0.06; 0 keeps the model's own foot height).")
-def synthesize(model_path, spec, speed, fps, out, gif, html, cleanup, swing_clearance):
+@click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=0, show_default=True,
+              help="Seed of the stride-to-stride variation of the pelvis: walks of different seeds differ.")
+@click.option("--variation/--no-variation", default=True, show_default=True,
+              help="Vary each stride as recorded walks do (the model's variation); without it the walk "
+                   "repeats one stride exactly.")
+def synthesize(model_path, spec, speed, fps, out, gif, html, cleanup, swing_clearance, seed, variation):
     """Synthesise a walk along a path and write it as BVH.
 
     At most 72,000 frames (10 minutes at 120 fps; frames = path length / speed x fps).
@@ -557,7 +562,7 @@ def synthesize(model_path, spec, speed, fps, out, gif, html, cleanup, swing_clea
     if html is not None:
         _check_output(html, "HTML output", suffix=".html")
     model = _load_model(model_path)
-    info = _synthesize_to_files(model, spec, speed, fps, out, gif, html, cleanup)
+    info = _synthesize_to_files(model, spec, speed, fps, out, gif, html, cleanup, seed if variation else None)
     extra = "".join(f" and {x}" for x in (gif, html) if x)
     click.echo(f"synthesised {info['seconds']:.2f} s ({info['frames']} frames at {fps:g} fps, {info['speed']:.2f} m/s) along '{_short(spec)}'; wrote {out}{extra}")
 

@@ -141,7 +141,7 @@ def fake_model(monkeypatch):
     # a stand-in stepping at 60 Hz, so that --fps 60 needs no resampling
     model = types.SimpleNamespace(pelvis_height=0.9, walking_speed=1.5, fps=60.0)
     monkeypatch.setattr(loco, "load_pretrained", lambda: model, raising=False)
-    monkeypatch.setattr(loco, "synthesize", lambda m, path, fps, cleanup=True: motion_along(path, fps), raising=False)
+    monkeypatch.setattr(loco, "synthesize", lambda m, path, fps, cleanup=True, seed=0: motion_along(path, fps), raising=False)
     return model
 
 
@@ -161,27 +161,29 @@ def test_synthesize_writes_bvh_and_gif(tmp_path, fake_model):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["w.bvh", "w.gif"]
 
 
-@pytest.mark.parametrize("flags, cleanup", [
-    ([], True),
-    (["--no-cleanup"], False),
-    (["--swing-clearance", "0"], loco.FootplantOptions(swing_clearance=0.0)),
+@pytest.mark.parametrize("flags, cleanup, seed", [
+    ([], True, 0),
+    (["--no-cleanup"], False, 0),
+    (["--swing-clearance", "0"], loco.FootplantOptions(swing_clearance=0.0), 0),
+    (["--seed", "7"], True, 7),
+    (["--seed", "7", "--no-variation"], True, None),
 ])
-def test_synthesize_passes_the_cleanup(tmp_path, fake_model, monkeypatch, flags, cleanup):
+def test_synthesize_passes_the_cleanup_and_seed(tmp_path, fake_model, monkeypatch, flags, cleanup, seed):
     seen = {}
 
-    def record(model, path, fps, cleanup=True):
-        seen["cleanup"] = cleanup
+    def record(model, path, fps, cleanup=True, seed=0):
+        seen["cleanup"], seen["seed"] = cleanup, seed
         return motion_along(path, fps)
 
     monkeypatch.setattr(loco, "synthesize", record)
     result = _run(["synthesize", "--path", "line 1", "--fps", "60", *flags, "--out", str(tmp_path / "w.bvh")])
     assert result.exit_code == 0, result.output
-    assert seen["cleanup"] == cleanup
+    assert seen["cleanup"] == cleanup and seen["seed"] == seed
 
 
 @pytest.mark.parametrize("exc, code, words", [(ValueError("bad model"), 1, "bad model"), (TypeError("oops"), 3, "internal error")])
 def test_failure_midway_leaves_no_output(tmp_path, fake_model, monkeypatch, exc, code, words):
-    def broken(model, path, fps, cleanup=True):
+    def broken(model, path, fps, cleanup=True, seed=0):
         raise exc
 
     monkeypatch.setattr(loco, "synthesize", broken)

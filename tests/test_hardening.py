@@ -46,7 +46,7 @@ def fake_model(monkeypatch):
     """A stand-in model at 60 Hz; ``calls`` counts the syntheses that started."""
     model = types.SimpleNamespace(pelvis_height=0.9, walking_speed=1.5, fps=60.0, calls=[])
 
-    def synthesize(m, path, fps, cleanup=True):
+    def synthesize(m, path, fps, cleanup=True, seed=0):
         model.calls.append(path.shape)
         return motion_along(path, fps)
 

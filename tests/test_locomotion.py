@@ -594,6 +594,7 @@ def test_inputs_the_trials_do_not_excite_are_left_out(amc07, tmp_path):
     ) as caught:
         m = loco.identify_locomotion([amc07[HELD_OUT]])
     assert not any("tilted" in str(w.message) for w in caught)  # a steady walk's model
+    assert m.variation is not None  # fitted on the walk's straight frames
     H = m.preset.harmonics
     assert m.preset.name == "gait" and not m.preset.speed_inputs and not m.preset.turning
     assert m.preset.n_features == 2 * H and m.chains[0].u_mean.shape == (2 * H,)

@@ -71,8 +71,9 @@ def test_batch_equals_separate_synthesize(model, paths, batch64):
     sk = model.skeleton
     assert full.shape == (4, T, 3) and pelvis.shape == (4, T, 3)
     for b in range(paths.shape[0]):
-        motion = synthesize(model, paths[b])
+        motion = synthesize(model, paths[b], seed=b)  # the batch's default seeds: 0 + b
         assert motion.n_frames == T
+        np.testing.assert_allclose(full[b], motion.root_positions * model.skeleton.metres_per_unit, atol=1e-9)
         # the pelvis is the root's child with identity rotations between: local = world
         np.testing.assert_allclose(
             _matrices(pelvis[b], orders[0]), motion.rotations[:, sk.index(model.spec.pelvis)], atol=1e-9
@@ -358,7 +359,7 @@ def test_phase_per_path_equals_synthesize(model, paths):
     got = synthesize_batch(model, paths, phase=phases, **kw)
     sk = model.skeleton
     for b in range(paths.shape[0]):
-        motion = synthesize(model, paths[b], phase=float(phases[b]))
+        motion = synthesize(model, paths[b], phase=float(phases[b]), seed=b)
         for (_, joints), R in zip(model.spec.chains, got.chains):
             for j, name in enumerate(joints):
                 np.testing.assert_allclose(np.asarray(R[b, :, j]), motion.rotations[:, sk.index(name)], atol=1e-9)

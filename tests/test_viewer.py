@@ -369,7 +369,7 @@ def _line_motion(path, fps):
 def fake_model(monkeypatch):
     model = types.SimpleNamespace(pelvis_height=0.92, walking_speed=1.2, fps=60.0)
     monkeypatch.setattr(loco, "load_pretrained", lambda: model)
-    monkeypatch.setattr(loco, "synthesize", lambda m, path, fps, cleanup=True: _line_motion(path, fps))
+    monkeypatch.setattr(loco, "synthesize", lambda m, path, fps, cleanup=True, seed=0: _line_motion(path, fps))
     return model
 
 

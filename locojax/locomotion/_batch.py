@@ -28,7 +28,7 @@ from .._statespace import StateSpace, _lifted_maps, _lifted_states
 from ._features import from_heading_frame, path_features, pelvis_rotation
 from ._gait import path_speed_turn
 from ._paths import heading_from_path
-from ._synthesis import _with_one, check_speed, drive, euler_orders, periodic_state, ps_cascade, starts_mid_stride
+from ._synthesis import _with_one, check_speed, drive, euler_orders, periodic_state, ps_cascade, starts_mid_stride, zigzag
 
 #: Output kinds of `synthesize_batch`, cheapest first: the cascade's exp-maps as they come,
 #: unit quaternions (one sin/cos pair per joint), Euler angles in each joint's BVH order
@@ -206,7 +206,7 @@ def _cascade_outputs(model: LocomotionModel, system: StateSpace, w, x0) -> list:
     return out
 
 
-def _drive(model: LocomotionModel, joint: StateSpace | None, main, phase0, pelvis_quat: bool = False):
+def _drive(model: LocomotionModel, joint: StateSpace | None, main, phase0, seed, pelvis_quat: bool = False):
     """`drive` of an artificial path -> (full path, pelvis rotations, five chain outputs).
 
     In the heading preset PS is driven by the path features alone, as are the chains, so
@@ -219,13 +219,13 @@ def _drive(model: LocomotionModel, joint: StateSpace | None, main, phase0, pelvi
     preset = model.preset
     if preset.pelvis_frame != "heading":
         assert not pelvis_quat
-        full, _, pelvis_R, outs = drive(model, main, None, model.fps, phase=phase0)
+        full, _, pelvis_R, outs = drive(model, main, None, model.fps, phase=phase0, seed=seed)
         return full, pelvis_R, outs
     gait, fps = model.gait, model.fps
     psi = heading_from_path(main)
     speed, turn = path_speed_turn(main, psi, fps)
     phase = gait.generate_phase(speed, fps, phase0)
-    full = main + from_heading_frame(gait.generate_zigzag(phase, speed), psi)
+    full = main + from_heading_frame(zigzag(model, gait, phase, speed, seed), psi)
     feats = path_features(preset, phase, speed, turn)
     if starts_mid_stride(model):  # as `drive`
         x0 = periodic_state(model, gait, joint.A, joint.B, phase[0], speed[0], turn[0])
@@ -241,14 +241,15 @@ def _drive(model: LocomotionModel, joint: StateSpace | None, main, phase0, pelvi
     return full, pelvis, tuple(outs)
 
 
-def _one_path(model: LocomotionModel, joint, main, phase0, kind: str, cleanup: FootplantOptions | None):
-    """One artificial path (T, 3) with its first stride phase -> (full path, pelvis, five
-    chains) in ``kind``; ``cleanup`` the clean-up's options, None for none."""
+def _one_path(model: LocomotionModel, joint, main, phase0, seed, kind: str, cleanup: FootplantOptions | None):
+    """One artificial path (T, 3) with its first stride phase and variation seed (None:
+    none) -> (full path, pelvis, five chains) in ``kind``; ``cleanup`` the clean-up's
+    options, None for none."""
     orders = euler_orders(model)
     # exp-map and quaternion output of the pelvis straight from quaternions (no clean-up,
     # which adjusts the pelvis as a matrix)
     pelvis_quat = cleanup is None and kind in ("expmap", "quat") and model.preset.pelvis_frame == "heading"
-    full, pelvis_R, outs = _drive(model, joint, main, phase0, pelvis_quat)
+    full, pelvis_R, outs = _drive(model, joint, main, phase0, seed, pelvis_quat)
     T = main.shape[0]
     v = [o.reshape(T, -1, 3) for o in outs]
     mats = [None] * len(v)  # chains known as matrices (the cleaned legs)
@@ -324,11 +325,11 @@ def _map_paths(frames: int, kind: str, cleanup, dtype, platform: str) -> int | N
 
 
 def _local_batch(model, joint, x, kind, cleanup, chunk):
-    """The paths and their first stride phases ``x`` on one device: vmapped, ``chunk`` at a
-    time when given."""
+    """The paths, their first stride phases and their variation seeds (or None) ``x`` on
+    one device: vmapped, ``chunk`` at a time when given."""
 
-    def one(path_phase):
-        return _one_path(model, joint, *path_phase, kind, cleanup)
+    def one(path_phase_seed):
+        return _one_path(model, joint, *path_phase_seed, kind, cleanup)
 
     if chunk is None or chunk >= x[0].shape[0]:
         return jax.vmap(one)(x)
@@ -343,7 +344,8 @@ def _cast(model, dtype):
 
 @eqx.filter_jit
 def _batch_jit(model, joint, x, kind, cleanup, mesh, dtype, chunk=None):
-    """One call on ``x`` = (paths, first stride phases), already in ``dtype``, ``chunk``
+    """One call on ``x`` = (paths, first stride phases, variation seeds or None), already
+    in ``dtype`` (the seeds uint32), ``chunk``
     paths per device at a time;
     the model and ``joint`` (its `ps_cascade`, built on the host in float64; None in the
     paper's preset) are cast inside, where the casts cost nothing at run time."""
@@ -411,6 +413,7 @@ def synthesize_batch(
     cleanup: bool | FootplantOptions = True,
     devices: Sequence[jax.Device] | Mesh | None = None,
     phase: float | Float[ArrayLike, " batch"] | None = None,
+    seed: int | ArrayLike | None = 0,
 ) -> BatchSynthesis:
     """Many characters at once: artificial paths (batch, time, 3) in metres -> a `BatchSynthesis`.
 
@@ -453,8 +456,15 @@ def synthesize_batch(
     or one per path (default: the model's ``gait.phase0`` for all, as `synthesize`), so
     that a crowd does not step in unison, e.g. ``phase=rng.uniform(0, 2 * np.pi, B)``.
 
+    ``seed``: the seed of each path's stride-to-stride variation of the zig-zag (as
+    `synthesize`'s): an int ``s`` gives path ``i`` the seed ``s + i``, so that no two
+    characters vary alike; or one int per path (in a ``jax.distributed`` run, e.g.
+    ``seed=np.arange(len(paths))[distributed_shard(len(paths))]``, so that the processes'
+    characters differ too); None leaves the variation out. Path ``i`` equals
+    `synthesize` of it with its phase and seed.
+
     ValueError for malformed paths, speeds the model cannot walk (`check_speed`, per
-    path: a host copy of ``paths``), a bad ``chunk``, ``phase`` or ``output``.
+    path: a host copy of ``paths``), a bad ``chunk``, ``phase``, ``seed`` or ``output``.
     """
     kind = _check_output(output)
     cleanup = cleanup_options(cleanup)
@@ -468,7 +478,7 @@ def synthesize_batch(
     if shape[0] < 1:
         raise ValueError("paths must hold at least one path")
     _check_paths(model, paths)
-    phases = _check_phases(model, phase, shape[0])
+    x = (paths, _check_phases(model, phase, shape[0]), _check_seeds(seed, shape[0]))
     mesh = _mesh(devices)
     # PS and the cascade as one system, built on the host in float64 and rounded once to
     # ``dtype`` in the call (built in float32, its affine columns lose three digits)
@@ -478,10 +488,10 @@ def synthesize_batch(
     step = None if chunk is None else chunk * n_dev
     inner = _map_paths(shape[1], kind, cleanup, dtype, _platform(devices))
     if step is None or step >= B:
-        full, pelvis, chains = _run(model, joint, (paths, phases), kind, cleanup, mesh, dtype, B, inner)
+        full, pelvis, chains = _run(model, joint, x, kind, cleanup, mesh, dtype, B, inner)
         return BatchSynthesis(full, pelvis, tuple(chains), kind, orders)
     inner = chunk if inner is None else min(chunk, inner)
-    return _streamed(model, joint, (paths, phases), kind, cleanup, mesh, dtype, chunk, inner, orders)
+    return _streamed(model, joint, x, kind, cleanup, mesh, dtype, chunk, inner, orders)
 
 
 def _check_phases(model, phase, B: int) -> np.ndarray:
@@ -496,13 +506,26 @@ def _check_phases(model, phase, B: int) -> np.ndarray:
     return a.astype(np.float64)
 
 
+def _check_seeds(seed, B: int) -> np.ndarray | None:
+    """``seed`` -> (B,) uint32 seeds, or None: an int s (path i: s + i) or B ints, all in [0, 2^32)."""
+    if seed is None:
+        return None
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        seed = int(seed) + np.arange(B, dtype=np.int64)
+    a = np.asarray(seed)
+    if a.shape != (B,) or a.dtype.kind not in "iu" or a.size and (a.min() < 0 or a.max() >= 2**32):
+        raise ValueError(f"seed must be None, an int or {B} ints (one per path), all in [0, 2**32), got {seed!r}"[:300])
+    return a.astype(np.uint32)
+
+
 def _put(x, mesh, dtype, n: int):
-    """(paths, phases), n or fewer -> the device input of one call: in ``dtype``, padded
-    to ``n`` paths with copies of the last one, sharded over ``mesh``."""
+    """(paths, phases, seeds), n or fewer -> the device input of one call: floating arrays
+    in ``dtype``, padded to ``n`` paths with copies of the last one, sharded over ``mesh``."""
     return jax.tree_util.tree_map(lambda a: _put_one(a, mesh, dtype, n), x)
 
 
 def _put_one(x, mesh, dtype, n: int):
+    dtype = dtype if jnp.issubdtype(x.dtype, jnp.floating) else x.dtype
     x = np.asarray(x, dtype) if isinstance(x, np.ndarray) else jnp.asarray(x, dtype)
     pad = n - x.shape[0]
     if pad:

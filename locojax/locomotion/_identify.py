@@ -28,7 +28,9 @@ from ._model import LocomotionModel
 from ._gait import fit_gait, legs_phase, path_speed_turn
 from ._paths import heading_from_path, split_path
 from ._preset import CHAIN_NAMES, DEFAULT_PRESET, PRESETS, Preset
+from ._metrics import STRAIGHT_RATE
 from ._upright import make_upright, model_straight_tilt
+from ._variation import fit_variation
 
 # BVH files print the frame time with ~7 digits (0.0083333 for 120 Hz): frame times that
 # agree to 1e-4 are the same rate.
@@ -206,6 +208,9 @@ def identify_locomotion(
     gait = fit_gait(
         [t.phase for t in trials], [t.zigzag for t in trials], [t.speed for t in trials], fps, preset.harmonics, speeds_vary
     )
+    host_gait = gait.on_host()
+    residuals = [t.zigzag - host_gait.generate_zigzag(t.phase, t.speed) for t in trials]
+    variation = fit_variation(residuals, [t.turn for t in trials], fps, STRAIGHT_RATE)
 
     say("PS (path -> pelvis rotations)")
     feats = [np.asarray(path_features(preset, t.phase, t.speed, t.turn)) for t in trials]
@@ -249,6 +254,7 @@ def identify_locomotion(
         spec=spec,
         preset=preset,
         frame_time=motions[0].frame_time,
+        variation=variation,
     )
     _warn_if_tilted(model, trials)
     if upright:

@@ -62,13 +62,15 @@ from ..io import Skeleton
 from ._block import Block, zero_block
 from ._gait import GaitModel, zero_gait
 from ._preset import CHAIN_NAMES, Preset
+from ._variation import Variation
 
 #: Model file format. 2: magic line, JSON header, equinox leaves (the gait generator's
 #: layout). 3: the header also holds ``data_sha256``, the SHA-256 of every byte after the
 #: header line, checked on load; format 2 files carry none and load unchecked. The header
 #: may also hold ``upright`` (`Upright` as a JSON object), written for models whose
 #: straight-walk tilt was removed; files without it load with ``upright=None``, and
-#: readers that do not know the key still load the model as saved.
+#: readers that do not know the key still load the model as saved. ``variation`` (a
+#: `Variation` as a JSON object) likewise: files without it load with ``variation=None``.
 FORMAT_VERSION = 3
 _OLDEST_VERSION = 2  # the oldest format this locojax reads
 _MAGIC = b"LOCOJAX-LOCOMOTION-MODEL\n"
@@ -125,6 +127,9 @@ class LocomotionModel(eqx.Module):
         upright: ``None`` when the model keeps the training walker's posture; an
             `Upright` when identification (``upright=True``) or `make_upright` removed its
             straight-walk lateral tilt (a constant on the trunk's first joint).
+        variation: the zig-zag's stride-to-stride variation (`Variation`: seeded
+            stationary processes added to the zig-zag of artificial paths), or ``None``
+            for a walk that repeats one stride exactly.
     """
 
     ps: Block
@@ -137,6 +142,7 @@ class LocomotionModel(eqx.Module):
     preset: Preset = eqx.field(static=True)
     frame_time: float = eqx.field(static=True)
     upright: Upright | None = eqx.field(static=True, default=None)
+    variation: Variation | None = eqx.field(static=True, default=None)
 
     @property
     def fps(self) -> float:
@@ -176,6 +182,8 @@ class LocomotionModel(eqx.Module):
         }
         if self.upright is not None:
             header["upright"] = self.upright.to_dict()
+        if self.variation is not None:
+            header["variation"] = self.variation.to_dict()
         arrays = (self.ps, self.chains, self.gait, self.pelvis_height, self.walking_speed)
         data = io.BytesIO()
         eqx.tree_serialise_leaves(data, arrays)
@@ -212,6 +220,10 @@ class LocomotionModel(eqx.Module):
                 upright = None if header.get("upright") is None else Upright.from_dict(header["upright"])
             except (ValueError, KeyError, TypeError) as e:
                 raise ValueError(f"{os.fspath(path)}: corrupt model header (upright: {e})") from None
+            try:
+                variation = None if header.get("variation") is None else Variation.from_dict(header["variation"])
+            except (ValueError, KeyError, TypeError) as e:
+                raise ValueError(f"{os.fspath(path)}: corrupt model header (variation: {e})") from None
 
             def zeros():
                 blocks = [zero_block(*shapes[k]) for k in ("PS",) + CHAIN_NAMES]
@@ -235,6 +247,7 @@ class LocomotionModel(eqx.Module):
             preset=Preset.from_dict(header["preset"]),
             frame_time=float(header["frame_time"]),
             upright=upright,
+            variation=variation,
         )
 
 

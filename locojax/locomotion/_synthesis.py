@@ -32,6 +32,7 @@ from ._footplant import FootplantOptions, clean_footplants, cleanup_options
 from ._gait import path_speed_turn
 from ._paths import heading_from_path, split_path
 from ._preset import Preset
+from ._variation import check_seed, sample as sample_variation
 
 
 def _put(M, idx, value):
@@ -224,13 +225,25 @@ def _split_outputs(y, model_chains):
     return tuple(y[:, p[k] : p[k + 1]] for k in range(len(model_chains)))
 
 
-def drive(model: LocomotionModel, main, full, fps, n_fit: int = 0, recorded=None, phase=None):
+def zigzag(model: LocomotionModel, gait, phase, speed, seed):
+    """The zig-zag of an artificial path (heading frame, m): the gait generator's, plus
+    the model's stride-to-stride variation for ``seed`` (none for ``seed`` None or a
+    model without one). NumPy on NumPy input; ``seed`` may be traced."""
+    z = gait.generate_zigzag(phase, speed)
+    if seed is None or model.variation is None:
+        return z
+    xp = _xp(phase)
+    return z + sample_variation(model.variation, seed, phase.shape[0], xp, np.float64 if xp is np else z.dtype)
+
+
+def drive(model: LocomotionModel, main, full, fps, n_fit: int = 0, recorded=None, phase=None, seed=None):
     """Path -> PS -> chains; the one pipeline synthesis and evaluation share.
 
     ``full`` None means an artificial path: the gait generator gives the stride phase
     from the path's speed and adds the zig-zag; otherwise the phase is estimated from
     the recorded zig-zag ``full - main``; ``phase`` (rad) is the artificial walk's stride
-    phase at the first frame (None: the model's ``gait.phase0``). With
+    phase at the first frame (None: the model's ``gait.phase0``) and ``seed`` that of
+    the zig-zag's stride-to-stride variation (`zigzag`; None: none). With
     ``recorded`` (pelvis rotations and chain outputs of a trial) the initial states of
     PS and of the chains are fitted to its first ``n_fit`` frames (eq. 16); otherwise they
     are the periodic steady state at the first frame's stride phase and pace where
@@ -247,7 +260,7 @@ def drive(model: LocomotionModel, main, full, fps, n_fit: int = 0, recorded=None
     speed, turn = path_speed_turn(main, psi, fps)
     if full is None:
         phase = gait.generate_phase(speed, fps, phase)
-        full = main + from_heading_frame(gait.generate_zigzag(phase, speed), psi)
+        full = main + from_heading_frame(zigzag(model, gait, phase, speed, seed), psi)
     else:
         phase = gait.phase_from_zigzag(to_heading_frame(full - main, psi), fps)
     feats = path_features(preset, phase, speed, turn)
@@ -316,7 +329,7 @@ def check_speed(model: LocomotionModel, main, *, real: bool = False) -> None:
 
 def synthesize(
     model: LocomotionModel, path, *, real: bool = False, fps: float | None = None,
-    cleanup: bool | FootplantOptions = True, phase: float | None = None,
+    cleanup: bool | FootplantOptions = True, phase: float | None = None, seed: int | None = 0,
 ) -> Motion:
     """A walk along ``path``: a (time, 3) pelvis path in metres sampled at the model's rate.
 
@@ -331,16 +344,20 @@ def synthesize(
     ``FootplantOptions(swing_clearance=0.0)`` keeps the model's own foot height in swing.
     ``phase`` (radians, artificial paths only) is the stride phase at the first frame
     (default: the model's ``gait.phase0``, the same for every walk): walks of a crowd
-    given different phases do not step in unison.
+    given different phases do not step in unison. ``seed`` (an int in [0, 2^32),
+    artificial paths only) draws the zig-zag's stride-to-stride variation
+    (``model.variation``), so that no two strides are alike and walks of different seeds
+    differ; None leaves it out, and the walk repeats one stride exactly.
     Returns a :class:`Motion` on the model's skeleton. ValueError for a malformed path,
-    speeds outside what the model can walk (`check_speed`) or a bad ``phase``.
+    speeds outside what the model can walk (`check_speed`), a bad ``phase`` or ``seed``.
     """
     p = _checks.path("synthesize", path)
     phase = check_phase("synthesize", phase, real)
+    seed = None if real else check_seed("synthesize", seed)
     main, full = (split_path(p, model.fps)[0], p) if real else (p, None)
     check_speed(model, main, real=real)
     options = cleanup_options(cleanup)
-    motion = walk(model, main, full, fps, phase)
+    motion = walk(model, main, full, fps, phase, seed)
     return motion if options is None else clean_footplants(motion, model.spec, options=options)
 
 
@@ -356,10 +373,13 @@ def check_phase(name: str, phase, real: bool = False):
     return float(phase)
 
 
-def walk(model: LocomotionModel, main, full=None, fps: float | None = None, phase: float | None = None) -> Motion:
+def walk(
+    model: LocomotionModel, main, full=None, fps: float | None = None, phase: float | None = None, seed: int | None = 0
+) -> Motion:
     """`synthesize` without the checks: main path (and recorded full path, or None)."""
     main = np.asarray(main, np.float64)
-    full, psi, pelvis_R, outs = drive(model, main, None if full is None else np.asarray(full, np.float64), model.fps, phase=phase)
+    full = None if full is None else np.asarray(full, np.float64)
+    full, psi, pelvis_R, outs = drive(model, main, full, model.fps, phase=phase, seed=seed)
     return _to_motion(model, full, pelvis_R, outs, fps)
 
 

@@ -45,7 +45,7 @@ def model_straight_tilt(model: LocomotionModel, speed: float | None = None) -> f
     line = path_from_spec(
         f"line {v * STRAIGHT_SECONDS:.6g}", speed=v, fps=model.fps, height=float(model.pelvis_height)
     )
-    tilt = straight_tilt(synthesize(model, line, cleanup=False), line)
+    tilt = straight_tilt(synthesize(model, line, cleanup=False, seed=None), line)
     if tilt is None:  # a straight line of STRAIGHT_SECONDS has only straight frames
         raise ValueError("model_straight_tilt: the synthesised line has no straight frames")
     return tilt

@@ -1,0 +1,206 @@
+r"""Stride-to-stride variation of the pelvis zig-zag: a seeded stationary process.
+
+The gait generator's zig-zag is periodic in the stride phase, so a synthesised walk
+repeats one stride exactly; recorded walks do not. On subject 16's straight walks the
+zig-zag left after six stride harmonics has a std of 3-6 mm per axis, most of its power
+above 0.7 Hz (``benchmarks/zigzag_variation.py``). That part is modelled as three
+independent stationary autoregressive processes (forward, left, up; heading frame, m),
+
+    v_t = sum_{j=1..p} a_j v_{t-j} + s e_t,
+
+fitted by Yule-Walker to the training trials' residual zig-zag (the recorded one less
+the model's, high-passed at `HIGH_PASS_HZ`) on their straight frames (turn rate below
+``_metrics.STRAIGHT_RATE``): in turns the residual also holds the model's own error on
+the turn, which is not stride-to-stride variation. It is added to the zig-zag of an
+artificial path.
+
+The innovations e_t are uniform with unit variance, drawn by a counter-based hash of
+(seed, index): the same bits in NumPy and in JAX, so `synthesize` and `synthesize_batch`
+give the same walk for one seed, and a longer path with the same seed starts with the
+same variation. A filtered sum of many innovations is close to Gaussian whatever their
+law. The process starts in its stationary distribution (the Cholesky factor of the
+stationary covariance times unit-variance draws), so the first frame varies as much as
+the last. In JAX it rolls out as a linear system (``simulate``, lifted).
+"""
+
+import dataclasses
+import functools
+import math
+
+import numpy as np
+
+from .._statespace import StateSpace, simulate
+from .._xp import namespace as _xp
+
+#: Order of each axis's autoregressive process.
+AR_ORDER = 8
+#: High-pass cut-off (Hz) of the residual zig-zag the processes are fitted to: below it
+#: lies the main path's own wander, which the path, not the gait, decides.
+HIGH_PASS_HZ = 0.7
+#: Fewest straight frames that fit a process; with fewer the model has no variation.
+MIN_FRAMES = 240
+
+
+@dataclasses.dataclass(frozen=True)
+class Variation:
+    """Three stationary AR(p) processes: ``ar[c]`` the coefficients a_1..a_p of axis c
+    (forward, left, up), ``std[c]`` its innovation std (m)."""
+
+    ar: tuple[tuple[float, ...], ...]
+    std: tuple[float, ...]
+
+    def __post_init__(self):
+        if len(self.ar) != 3 or len(self.std) != 3 or len({len(a) for a in self.ar}) != 1:
+            raise ValueError("Variation: three axes with one AR order")
+        A = _companion(np.asarray(self.ar, np.float64))
+        if not np.all(np.isfinite(A)) or np.max(np.abs(np.linalg.eigvals(A)), initial=0.0) >= 1.0:
+            raise ValueError("Variation: the AR processes must be stationary (roots inside the unit circle)")
+        if not all(math.isfinite(s) and s >= 0 for s in self.std):
+            raise ValueError(f"Variation: innovation stds must be finite and >= 0, got {self.std}")
+
+    @property
+    def order(self) -> int:
+        return len(self.ar[0])
+
+    def stationary_std(self) -> np.ndarray:
+        """(3,) std (m) of each axis's process."""
+        import scipy.linalg  # scipy loads on first use: the command line starts faster
+
+        A, B, C, D, _ = self.system()
+        P = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
+        return np.sqrt(np.diag(C @ P @ C.T + D @ D.T))
+
+    def system(self):
+        """(A, B, C, D, L) in float64: x_{t+1} = A x_t + B e_t, v_t = C x_t + D e_t, the
+        state x_t = [v_{t-1} .. v_{t-p}] per axis, and L the Cholesky factor of the
+        stationary covariance of x."""
+        return _system(self.ar, self.std)
+
+    def to_dict(self) -> dict:
+        return {"ar": [list(a) for a in self.ar], "std": list(self.std)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Variation":
+        return cls(ar=tuple(tuple(float(x) for x in a) for a in d["ar"]), std=tuple(float(x) for x in d["std"]))
+
+
+def _companion(ar: np.ndarray) -> np.ndarray:
+    p = ar.shape[1]
+    A = np.zeros((3 * p, 3 * p))
+    for c in range(3):
+        s = slice(c * p, (c + 1) * p)
+        A[c * p, s] = ar[c]
+        A[c * p + 1 : (c + 1) * p, c * p : (c + 1) * p - 1] = np.eye(p - 1)
+    return A
+
+
+@functools.lru_cache(maxsize=16)
+def _system(ar: tuple, std: tuple):
+    import scipy.linalg
+
+    a = np.asarray(ar, np.float64)
+    p = a.shape[1]
+    A = _companion(a)
+    B, C, D = np.zeros((3 * p, 3)), np.zeros((3, 3 * p)), np.diag(np.asarray(std, np.float64))
+    for c in range(3):
+        B[c * p, c] = std[c]
+        C[c, c * p : (c + 1) * p] = a[c]
+    P = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
+    # P is positive semi-definite (singular for a zero std): the eigen-square-root
+    w, V = np.linalg.eigh((P + P.T) / 2)
+    L = V * np.sqrt(np.maximum(w, 0.0))[None, :]
+    return A, B, C, D, L
+
+
+def fit_variation(residuals, turns, fps: float, straight_rate: float) -> Variation | None:
+    """Yule-Walker fit of the three processes to residual zig-zags (one (T, 3) array per
+    trial, m) on the runs of frames whose turn rate (rad/s) stays below
+    ``straight_rate``; None with fewer than `MIN_FRAMES` such frames."""
+    import scipy.linalg
+    import scipy.signal
+
+    p = AR_ORDER
+    sos = scipy.signal.butter(4, HIGH_PASS_HZ, btype="high", fs=fps, output="sos")
+    ac, n = np.zeros((3, p + 1)), 0
+    for r, turn in zip(residuals, turns):
+        r = np.asarray(r, np.float64)
+        if len(r) <= 3 * 4 * 2:  # sosfiltfilt's pad length for a 4th-order filter
+            continue
+        r = scipy.signal.sosfiltfilt(sos, r, axis=0)
+        keep = np.abs(np.asarray(turn)) < straight_rate
+        edges = np.flatnonzero(np.diff(np.r_[0, keep.astype(np.int8), 0]))
+        for a, b in zip(edges[::2], edges[1::2]):
+            seg = r[a:b]
+            if len(seg) <= 2 * p:
+                continue
+            n += len(seg)
+            for c in range(3):
+                ac[c] += [np.dot(seg[: len(seg) - k, c], seg[k:, c]) for k in range(p + 1)]
+    if n < MIN_FRAMES or not np.all(ac[:, 0] > 0):
+        return None
+    ac /= n
+    coef = np.stack([scipy.linalg.solve_toeplitz(ac[c, :p], ac[c, 1:]) for c in range(3)])
+    innov = np.sqrt(np.maximum(ac[:, 0] - np.sum(coef * ac[:, 1:], axis=1), 0.0))
+    return Variation(ar=tuple(tuple(float(x) for x in a) for a in coef), std=tuple(float(s) for s in innov))
+
+
+# lowbias32 (C. Wellons' integer hash search): a bijection of uint32 with low bias.
+_M1, _M2, _GOLDEN = 0x7FEB352D, 0x846CA68B, 0x9E3779B1
+
+
+def _hash(x):
+    xp = _xp(x)
+    u = lambda c: xp.asarray(c, dtype=xp.uint32)
+    x = x ^ (x >> u(16))
+    x = x * u(_M1)
+    x = x ^ (x >> u(15))
+    x = x * u(_M2)
+    return x ^ (x >> u(16))
+
+
+def random_bits(seed, count: int, xp):
+    """``count`` hashed uint32 words for ``seed`` (an int in [0, 2^32), or a traced
+    uint32): the same bits in NumPy and JAX, word k a function of (seed, k) alone."""
+    u32 = lambda c: xp.asarray(c, dtype=xp.uint32)
+    key = _hash(xp.reshape(u32(seed), (1,)))  # arrays, never scalars: NumPy wraps arrays silently
+    return _hash(xp.arange(count, dtype=xp.uint32) * u32(_GOLDEN) + key)
+
+
+def uniforms(seed, count: int, xp, dtype):
+    """``count`` unit-variance uniform draws in (-sqrt 3, sqrt 3) from the top 24 bits of
+    `random_bits` (exact in float32 and float64; NumPy and JAX agree to rounding)."""
+    top = random_bits(seed, count, xp) >> xp.asarray(8, dtype=xp.uint32)
+    u = top.astype(dtype) * (1.0 / 2**24) + 0.5 / 2**24  # in (0, 1), symmetric about 1/2
+    return (u - 0.5) * math.sqrt(12.0)
+
+
+def check_seed(name: str, seed):
+    """``seed`` as an int in [0, 2^32), or None (no variation)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**32:
+        raise ValueError(f"{name}: seed must be None or an int in [0, 2**32), got {seed!r}")
+    return int(seed)
+
+
+def sample(variation: Variation, seed, frames: int, xp, dtype):
+    """(frames, 3) of the variation for ``seed`` (m): in NumPy for ``xp`` numpy (float64,
+    ``scipy.signal.lfilter`` from the stationary state), else in JAX (traceable, ``seed``
+    may be traced; the companion system rolled out by ``simulate``, lifted)."""
+    A, B, C, D, L = variation.system()
+    q = A.shape[0]
+    u = uniforms(seed, q + 3 * frames, xp, dtype)
+    e = u[q:].reshape(frames, 3)
+    if xp is np:
+        import scipy.signal
+
+        x0 = (L @ u[:q]).reshape(3, -1)  # per axis [v_{-1} .. v_{-p}]
+        out = np.empty((frames, 3))
+        for c in range(3):
+            a = np.r_[1.0, -np.asarray(variation.ar[c])]
+            b = np.array([variation.std[c]])
+            zi = scipy.signal.lfiltic(b, a, x0[c])
+            out[:, c] = scipy.signal.lfilter(b, a, e[:, c], zi=zi)[0]
+        return out
+    sys = StateSpace(*(xp.asarray(M, dtype) for M in (A, B, C, D)))
+    return simulate(sys, e, xp.asarray(L, dtype) @ u[:q], block=4)
