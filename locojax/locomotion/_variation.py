@@ -20,7 +20,8 @@ give the same walk for one seed, and a longer path with the same seed starts wit
 same variation. A filtered sum of many innovations is close to Gaussian whatever their
 law. The process starts in its stationary distribution (the Cholesky factor of the
 stationary covariance times unit-variance draws), so the first frame varies as much as
-the last. In JAX it rolls out as a linear system (``simulate``, lifted).
+the last. In JAX it rolls out as one linear system of the three axes (``simulate``,
+lifted).
 """
 
 import dataclasses
@@ -203,4 +204,6 @@ def sample(variation: Variation, seed, frames: int, xp, dtype):
             out[:, c] = scipy.signal.lfilter(b, a, e[:, c], zi=zi)[0]
         return out
     sys = StateSpace(*(xp.asarray(M, dtype) for M in (A, B, C, D)))
-    return simulate(sys, e, xp.asarray(L, dtype) @ u[:q], block=4)
+    # 8 steps a scan step: 64 ten-second paths in 0.61 ms against 0.88 at 4 (float32, one
+    # core; one-off), where the cascade's wider system is fastest at 4
+    return simulate(sys, e, xp.asarray(L, dtype) @ u[:q], block=8)
