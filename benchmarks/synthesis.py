@@ -1,7 +1,8 @@
 """Synthesis throughput of the full body, in character-frames per second, per output kind.
 
 locojax: ``synthesize_batch(model, paths, output=KIND, dtype=float32)`` with the pretrained
-model: a jitted call that runs the gait generator (zig-zag, stride phase), the heading
+model: a jitted call that runs the gait generator (zig-zag with its stride-to-stride
+variation, stride phase), the heading
 from the path tangent, PS and the five chains (one linear system), the foot-plant
 clean-up on the legs (``cleanup``) and one conversion of every joint rotation into
 KIND, for batches of B paths of 10 s (1200 frames at 120 Hz); batches above ``--chunk``
