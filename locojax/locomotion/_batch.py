@@ -510,9 +510,8 @@ def _check_seeds(seed, B: int) -> np.ndarray | None:
     """``seed`` -> (B,) uint32 seeds, or None: an int s (path i: s + i) or B ints, all in [0, 2^32)."""
     if seed is None:
         return None
-    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-        seed = int(seed) + np.arange(B, dtype=np.int64)
-    a = np.asarray(seed)
+    one = isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
+    a = int(seed) + np.arange(B, dtype=np.int64) if one else np.asarray(seed)
     if a.shape != (B,) or a.dtype.kind not in "iu" or a.size and (a.min() < 0 or a.max() >= 2**32):
         raise ValueError(f"seed must be None, an int or {B} ints (one per path), all in [0, 2**32), got {seed!r}"[:300])
     return a.astype(np.uint32)
