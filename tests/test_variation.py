@@ -1,7 +1,8 @@
 """The zig-zag's stride-to-stride variation: seeded stationary AR processes.
 
-Independent references: ``scipy.signal.lfilter`` of the same innovations against the
-JAX rollout, the stationary covariance from ``scipy.linalg.solve_discrete_lyapunov``,
+Independent references: ``scipy.signal.lfilter`` of the same innovations (and the AR
+recursion written out) against both rollouts, the stationary covariance from
+``scipy.linalg.solve_discrete_lyapunov``,
 AR processes generated here with NumPy's own normal generator for the fit, and the
 gait generator's exact stride period for the unvaried walk.
 """
@@ -13,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.linalg
 import scipy.signal
 
 import locojax.locomotion as loco
@@ -45,15 +47,27 @@ def test_numpy_and_jax_rollouts_agree():
     h = V.sample(VAR, 3, 3000, np, np.float64)
     j = jax.jit(lambda s: V.sample(VAR, s, 3000, jnp, jnp.float64))(jnp.uint32(3))
     np.testing.assert_allclose(np.asarray(j), h, rtol=0, atol=1e-10 * np.abs(h).max())
-    # and the NumPy rollout is the AR recursion driven by the hashed innovations
+    # both are the AR recursion driven by the hashed innovations from the stationary draw
     q = 3 * VAR.order
     e = V.uniforms(3, q + 3 * 3000, np, np.float64)[q:].reshape(-1, 3)
-    x0 = (VAR.system()[4] @ V.uniforms(3, q, np, np.float64)).reshape(3, -1)
+    x0 = (VAR.system()[4] @ V.uniforms(3, q, np, np.float64)).reshape(3, -1)  # [v_-1 .. v_-p]
+    for c in range(3):
+        a, b = np.r_[1.0, -np.asarray(VAR.ar[c])], np.array([VAR.std[c]])
+        ref = scipy.signal.lfilter(b, a, e[:, c], zi=scipy.signal.lfiltic(b, a, x0[c]))[0]
+        np.testing.assert_allclose(h[:, c], ref, rtol=0, atol=1e-10 * np.abs(h).max())
     for c in range(3):
         v = list(x0[c][::-1])  # oldest first
         for t in range(50):
             v.append(float(np.dot(VAR.ar[c], v[::-1][: VAR.order])) + VAR.std[c] * e[t, c])
         np.testing.assert_allclose(h[:50, c], v[VAR.order :], rtol=0, atol=1e-12 * np.abs(h).max())
+
+
+def test_stationary_covariance_equals_scipy():
+    A, B = VAR.system()[:2]
+    P = V._stationary_covariance(A, B @ B.T)
+    np.testing.assert_allclose(P, scipy.linalg.solve_discrete_lyapunov(A, B @ B.T), rtol=1e-9, atol=1e-12 * np.abs(P).max())
+    L = VAR.system()[4]
+    np.testing.assert_allclose(L @ L.T, P, rtol=1e-9, atol=1e-12 * np.abs(P).max())
 
 
 def test_the_process_starts_stationary():

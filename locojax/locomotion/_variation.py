@@ -32,6 +32,7 @@ import numpy as np
 
 from .._statespace import StateSpace, simulate
 from .._xp import namespace as _xp
+from ._block import simulate_host
 
 #: Order of each axis's autoregressive process.
 AR_ORDER = 8
@@ -65,11 +66,8 @@ class Variation:
 
     def stationary_std(self) -> np.ndarray:
         """(3,) std (m) of each axis's process."""
-        import scipy.linalg  # scipy loads on first use: the command line starts faster
-
-        A, B, C, D, _ = self.system()
-        P = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
-        return np.sqrt(np.diag(C @ P @ C.T + D @ D.T))
+        A, B, C, D, L = self.system()
+        return np.sqrt(np.diag(C @ (L @ L.T) @ C.T + D @ D.T))
 
     def system(self):
         """(A, B, C, D, L) in float64: x_{t+1} = A x_t + B e_t, v_t = C x_t + D e_t, the
@@ -95,10 +93,21 @@ def _companion(ar: np.ndarray) -> np.ndarray:
     return A
 
 
+def _stationary_covariance(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """P = A P A^T + Q for rho(A) < 1: sum_k A^k Q A^kT by doubling (Smith's method),
+    NumPy only (SciPy's solver would load scipy.linalg, a tenth of a second, on the
+    command line's first walk)."""
+    P, M = Q.copy(), A.copy()
+    for _ in range(64):  # the part left out is rho^(2^k)
+        P = P + M @ P @ M.T
+        M = M @ M
+        if not np.abs(M).max() > 1e-30:
+            break
+    return P
+
+
 @functools.lru_cache(maxsize=16)
 def _system(ar: tuple, std: tuple):
-    import scipy.linalg
-
     a = np.asarray(ar, np.float64)
     p = a.shape[1]
     A = _companion(a)
@@ -106,7 +115,7 @@ def _system(ar: tuple, std: tuple):
     for c in range(3):
         B[c * p, c] = std[c]
         C[c, c * p : (c + 1) * p] = a[c]
-    P = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
+    P = _stationary_covariance(A, B @ B.T)
     # P is positive semi-definite (singular for a zero std): the eigen-square-root
     w, V = np.linalg.eigh((P + P.T) / 2)
     L = V * np.sqrt(np.maximum(w, 0.0))[None, :]
@@ -185,24 +194,15 @@ def check_seed(name: str, seed):
 
 
 def sample(variation: Variation, seed, frames: int, xp, dtype):
-    """(frames, 3) of the variation for ``seed`` (m): in NumPy for ``xp`` numpy (float64,
-    ``scipy.signal.lfilter`` from the stationary state), else in JAX (traceable, ``seed``
-    may be traced; the companion system rolled out by ``simulate``, lifted)."""
+    """(frames, 3) of the variation for ``seed`` (m), the companion system rolled out from
+    its stationary draw: in NumPy for ``xp`` numpy (float64, `simulate_host`), else in JAX
+    (traceable, ``seed`` may be traced; ``simulate``, lifted)."""
     A, B, C, D, L = variation.system()
     q = A.shape[0]
     u = uniforms(seed, q + 3 * frames, xp, dtype)
     e = u[q:].reshape(frames, 3)
     if xp is np:
-        import scipy.signal
-
-        x0 = (L @ u[:q]).reshape(3, -1)  # per axis [v_{-1} .. v_{-p}]
-        out = np.empty((frames, 3))
-        for c in range(3):
-            a = np.r_[1.0, -np.asarray(variation.ar[c])]
-            b = np.array([variation.std[c]])
-            zi = scipy.signal.lfiltic(b, a, x0[c])
-            out[:, c] = scipy.signal.lfilter(b, a, e[:, c], zi=zi)[0]
-        return out
+        return simulate_host(StateSpace(A, B, C, D), e, L @ u[:q])
     sys = StateSpace(*(xp.asarray(M, dtype) for M in (A, B, C, D)))
     # 8 steps a scan step: 64 ten-second paths in 0.61 ms against 0.88 at 4 (float32, one
     # core; one-off), where the cascade's wider system is fastest at 4
