@@ -18,7 +18,7 @@ The innovations e_t are uniform with unit variance, drawn by a counter-based has
 (seed, index): the same bits in NumPy and in JAX, so `synthesize` and `synthesize_batch`
 give the same walk for one seed, and a longer path with the same seed starts with the
 same variation. A filtered sum of many innovations is close to Gaussian whatever their
-law. The process starts in its stationary distribution (the Cholesky factor of the
+law. The process starts in its stationary distribution (a square root of the
 stationary covariance times unit-variance draws), so the first frame varies as much as
 the last. In JAX it rolls out as one linear system of the three axes (``simulate``,
 lifted).
@@ -71,8 +71,8 @@ class Variation:
 
     def system(self):
         """(A, B, C, D, L) in float64: x_{t+1} = A x_t + B e_t, v_t = C x_t + D e_t, the
-        state x_t = [v_{t-1} .. v_{t-p}] per axis, and L the Cholesky factor of the
-        stationary covariance of x."""
+        state x_t = [v_{t-1} .. v_{t-p}] per axis, and L a square root (L L^T = P) of
+        the stationary covariance P of x."""
         return _system(self.ar, self.std)
 
     def to_dict(self) -> dict:
