@@ -7,8 +7,9 @@ from it, the harmonic zig-zag W [1, dv, z, dv z]), the path features [z, v z, v,
 clipped lateral acceleration], PS, the five chains as one cascade (``chain_cascade``)
 and every joint's exp-map -> Euler angles, for batches of B paths of 10 s (1200 frames
 at 120 Hz); batches above ``--chunk`` use its ``chunk`` argument to stay within memory.
-It is timed with the foot-plant clean-up off (``cleanup=False``, the maths the peer
-implements) and, in a locojax-only column, on (the default).
+It is timed with the foot-plant clean-up off (``cleanup=False``) and without the
+zig-zag's stride-to-stride variation (``seed=None``): the maths the peer implements; and,
+in a locojax-only column, with both on (the defaults).
 
 Peer: the same maths in numpy, vectorised over the batch and over time wherever there is
 no recursion: the heading (central differences, hold, unwrap), speed and turn rate, the
@@ -19,7 +20,7 @@ arrays; only the two state recursions (PS and the chain cascade: x_{t+1} = A x_t
 loop over time, each step one matrix product for the whole batch. The cascade's
 matrices come from locojax's ``chain_cascade`` (built once per model, not timed). It
 runs in the same dtype as locojax (float32) and in the same chunks. Before timing, it is
-checked against ``synthesize_batch(..., cleanup=False)`` in float64 on a few paths (max
+checked against ``synthesize_batch(..., cleanup=False, seed=None)`` in float64 on a few paths (max
 deviation printed).
 
 Threads: the process is pinned with ``os.sched_setaffinity`` to ``--cores`` (default CPU
@@ -78,6 +79,7 @@ def numpy_model(model, dtype) -> dict:
     f = lambda a: np.asarray(a, dtype)
     g, ps = model.gait, model.ps
     return {
+        "joint": _joint_system(ps, cas),
         "gait": {
             "f_ref": f(g.frequency_ref), "b": f(g.exponent), "v_ref": f(g.speed_ref), "phase0": f(g.phase0),
             "W": f(g.zigzag), "harmonics": g.harmonics,
@@ -93,6 +95,62 @@ def numpy_model(model, dtype) -> dict:
         "split": np.cumsum([0] + [b.model.noutputs // 3 for b in model.chains]),
         "dtype": dtype,
     }
+
+
+def _joint_system(ps, cas):
+    """(A, B) in float64 of PS and the cascade as one system on [path features; 1]: PS's
+    normalisation folded into its input columns, its output fed to the cascade's first
+    three input columns (derived here, not taken from locojax's ``ps_cascade``)."""
+    f = lambda a: np.asarray(a, np.float64)
+    pA, pB, pC, pD = (f(M) for M in (ps.model.A, ps.model.B, ps.model.C, ps.model.D))
+    um, us, py = f(ps.u_mean), f(ps.u_scale), f(ps.y_mean)
+    cA, cB = f(cas.A), f(cas.B)
+    # PS on w = [features; 1]: x+ = pA x + Bp w, out = pC x + Dp w
+    Bp = np.concatenate([pB / us, -(pB @ (um / us))[:, None]], axis=1)
+    Dp = np.concatenate([pD / us, (py - pD @ (um / us))[:, None]], axis=1)
+    n_p, n_c = pA.shape[0], cA.shape[0]
+    A = np.block([[pA, np.zeros((n_p, n_c))], [cB[:, :3] @ pC, cA]])
+    B = np.concatenate([Bp, cB[:, :3] @ Dp + cB[:, 3:]], axis=0)
+    return A, B, n_p
+
+
+def np_periodic_state(M: dict, speed0: np.ndarray, turn0: np.ndarray, phase0: np.ndarray) -> np.ndarray:
+    """(B, states) float64: the joint system's periodic steady state at each path's first
+    stride phase, speed and turn rate, where a walk starts (``_synthesis.periodic_state``).
+
+    At a constant pace the input [features; 1] is c + sum_k (a_k cos k phi + b_k sin k phi)
+    with the coefficients read off the features' definition, and the phase advances by
+    omega = 2 pi f(v) / fps a frame, so x(phi) = (I - A)^-1 B c + sum_k Re((e^{ik omega} I -
+    A)^-1 B (a_k - i b_k) e^{ik phi}), by linear solves (locojax sums the resolvent series
+    and takes c, a_k, b_k by a discrete Fourier transform)."""
+    A, Bj, _ = M["joint"]
+    H, n, m = M["harmonics"], A.shape[0], Bj.shape[1]
+    v0 = np.asarray(speed0, np.float64)
+    Bn = v0.shape[0]
+    c = np.zeros((Bn, m))
+    a = np.zeros((Bn, H, m))
+    b = np.zeros((Bn, H, m))
+    k = np.arange(H)
+    a[:, k, 2 * k], b[:, k, 2 * k + 1] = 1.0, 1.0  # z = [cos k phi, sin k phi] per k
+    col = 2 * H
+    if M["speed_inputs"]:
+        a[:, k, col + 2 * k], b[:, k, col + 2 * k + 1] = v0[:, None], v0[:, None]  # v z
+        c[:, col + 2 * H] = v0  # v
+        col += 2 * H + 1
+    if M["turn_inputs"]:
+        c[:, col] = np.clip(v0 * np.asarray(turn0, np.float64), -M["max_lateral"], M["max_lateral"])
+    c[:, -1] = 1.0
+    G = M["gait"]
+    freq = float(G["f_ref"]) * (np.maximum(v0, 1e-3) / float(G["v_ref"])) ** float(G["b"])
+    omega = 2 * np.pi * freq / M["fps"]
+    eye = np.eye(n)
+    x = np.linalg.solve(np.broadcast_to(eye - A, (Bn, n, n)), (c @ Bj.T)[..., None])[..., 0]
+    for h in range(1, H + 1):
+        lhs = np.exp(1j * h * omega)[:, None, None] * eye - A
+        g = (a[:, h - 1] - 1j * b[:, h - 1]) @ Bj.T
+        r = np.linalg.solve(lhs, g[..., None])[..., 0]
+        x += np.real(r * np.exp(1j * h * np.asarray(phase0, np.float64))[:, None])
+    return x
 
 
 def np_rodrigues(v: np.ndarray) -> np.ndarray:
@@ -160,7 +218,7 @@ def np_rollout(A, BW, x0):
     """States (B, T, n) of x_{t+1} = A x_t + BW_t from x0: the only loop over time."""
     Bn, T, n = BW.shape
     X = np.empty((Bn, T, n), A.dtype)
-    x = np.broadcast_to(x0, (Bn, n)).astype(A.dtype)
+    x = np.broadcast_to(x0, (Bn, n)).astype(A.dtype)  # one x0, or one per path
     At = np.ascontiguousarray(A.T)
     for t in range(T):
         X[:, t] = x
@@ -190,11 +248,15 @@ def numpy_batch(M: dict, mains: np.ndarray):
     if M["turn_inputs"]:
         feats.append(np.clip(speed * turn, -M["max_lateral"], M["max_lateral"])[..., None])
     feats = np.concatenate(feats, axis=-1)
-    pA, pB, pC, pD, um, us, py, px0 = M["ps"]
+    pA, pB, pC, pD, um, us, py, _ = M["ps"]
+    # the walk starts mid-stride: the periodic state of its first frame's pace
+    x0 = np_periodic_state(M, speed[:, 0], turn[:, 0], phase[:, 0]).astype(dt)
+    n_p = M["joint"][2]
     un = (feats - um) / us
-    Xp = np_rollout(pA, un @ pB.T, px0)
+    Xp = np_rollout(pA, un @ pB.T, x0[:, :n_p])
     ps_out = py + Xp @ pC.T + un @ pD.T  # heading-relative pelvis exp-map
-    cA, cB, cC, cD, cx0 = M["cascade"]
+    cA, cB, cC, cD, _ = M["cascade"]
+    cx0 = x0[:, n_p:]
     w = np.concatenate([ps_out, feats, np.ones((Bn, T, 1), dt)], axis=-1)
     Xc = np_rollout(cA, w @ cB.T, cx0)
     y = Xc @ cC.T + w @ cD.T
@@ -240,7 +302,7 @@ def time_batch(model, M32, paths, chunk, repeats, budget_s):
     p = jnp.asarray(paths, jnp.float32)
     p_np = np.asarray(paths, np.float32)
     fns = {
-        "locojax": lambda: jax.block_until_ready(synthesize_batch(model, p, output="euler", dtype=jnp.float32, chunk=chunk, cleanup=False)),
+        "locojax": lambda: jax.block_until_ready(synthesize_batch(model, p, output="euler", dtype=jnp.float32, chunk=chunk, cleanup=False, seed=None)),
         "numpy": lambda: numpy_synthesize(M32, p_np, chunk),
         "locojax+cleanup": lambda: jax.block_until_ready(synthesize_batch(model, p, output="euler", dtype=jnp.float32, chunk=chunk, cleanup=True)),
     }
@@ -272,7 +334,7 @@ def check_peer(frames: int, n_paths: int):
         model64 = load_pretrained()
         paths = _bench.make_paths(model64, max(n_paths, 4), frames)
         check = paths[np.linspace(0, paths.shape[0] - 1, 4).round().astype(int)]
-        ref = _as_tuple(synthesize_batch(model64, check, output="euler", dtype=jnp.float64, cleanup=False))
+        ref = _as_tuple(synthesize_batch(model64, check, output="euler", dtype=jnp.float64, cleanup=False, seed=None))
         M64 = numpy_model(model64, np.float64)
         M32 = numpy_model(model64, np.float32)
     full, pelvis, chains = numpy_batch(M64, check)
@@ -287,7 +349,7 @@ def check_peer(frames: int, n_paths: int):
         raise SystemExit("numpy peer and synthesize_batch disagree: the comparison would not be honest")
     model = load_pretrained()  # x64 off: float32 end to end
     _, _, chains32 = numpy_batch(M32, check.astype(np.float32))
-    out32 = _as_tuple(synthesize_batch(model, check, output="euler", dtype=jnp.float32, cleanup=False))
+    out32 = _as_tuple(synthesize_batch(model, check, output="euler", dtype=jnp.float32, cleanup=False, seed=None))
     print("# float32 vs the float64 reference, chains max |difference| deg: "
           f"locojax {max(angle_diff(a, r).max() for a, r in zip(out32[2], ref[2])):.2e}, "
           f"numpy {max(angle_diff(a, r).max() for a, r in zip(chains32, ref[2])):.2e}")
