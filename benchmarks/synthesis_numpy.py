@@ -343,7 +343,7 @@ def check_peer(frames: int, n_paths: int):
         "pelvis deg": angle_diff(pelvis, ref[1]).max(),
         "chains deg": max(angle_diff(c, r).max() for c, r in zip(chains, ref[2])),
     }
-    print(f"\n# numpy vs synthesize_batch(cleanup=False) (float64, {check.shape[0]} paths of {frames} frames), "
+    print(f"\n# numpy vs synthesize_batch(cleanup=False, seed=None) (float64, {check.shape[0]} paths of {frames} frames), "
           "max |difference|: " + ", ".join(f"{k} {v:.2e}" for k, v in dev.items()))
     if max(dev.values()) > 1e-6:
         raise SystemExit("numpy peer and synthesize_batch disagree: the comparison would not be honest")
@@ -390,7 +390,7 @@ def main(argv=None):
             ["jax", "jaxlib", "equinox", "numpy"],
             [f"locojax {locojax.__version__}, jax devices {jax.devices()}",
              "numpy peer: batch- and time-vectorised except the two state recursions (PS, chain cascade); same dtype, chunks and core(s); "
-             "locojax timed with cleanup=False (the peer's maths) and cleanup=True (foot-plant clean-up, locojax only)"],
+             "locojax timed with cleanup=False, seed=None (the peer's maths) and with both defaults (foot-plant clean-up and the variation, locojax only)"],
         )
     )
 
