@@ -24,7 +24,7 @@ FPS = 120.0
 # two resonances per axis (|root| 0.95 at 2 Hz, 0.9 at 4 Hz), three scales
 _ROOTS = [0.95 * np.exp(2j * np.pi * 2.0 / FPS), 0.9 * np.exp(2j * np.pi * 4.0 / FPS)]
 _AR = tuple(-np.poly(np.r_[_ROOTS, np.conj(_ROOTS)]).real[1:])
-VAR = V.Variation(ar=(_AR, _AR, _AR), std=(1e-3, 2e-3, 5e-4))
+VAR = V.Variation(ar=(_AR, _AR, _AR), std=(1e-3, 2e-3, 5e-4), high_pass=0.7 / FPS)
 
 
 def test_uniform_draws_are_the_same_bits_in_numpy_and_jax():
@@ -47,19 +47,23 @@ def test_numpy_and_jax_rollouts_agree():
     h = V.sample(VAR, 3, 3000, np, np.float64)
     j = jax.jit(lambda s: V.sample(VAR, s, 3000, jnp, jnp.float64))(jnp.uint32(3))
     np.testing.assert_allclose(np.asarray(j), h, rtol=0, atol=1e-10 * np.abs(h).max())
-    # both are the AR recursion driven by the hashed innovations from the stationary draw
-    q = 3 * VAR.order
-    e = V.uniforms(3, q + 3 * 3000, np, np.float64)[q:].reshape(-1, 3)
-    x0 = (VAR.system()[4] @ V.uniforms(3, q, np, np.float64)).reshape(3, -1)  # [v_-1 .. v_-p]
+
+
+def test_the_system_is_the_ar_process_through_the_high_pass():
+    """From rest, each axis is scipy's AR filter of its innovations, then scipy's
+    second-order Butterworth high-pass, times one scale (the same at every frame)."""
+    from locojax.locomotion._block import simulate_host
+    from locojax._statespace import StateSpace
+
+    A, B, C, D, _ = VAR.system()
+    e = np.random.default_rng(1).standard_normal((4000, 3))
+    got = simulate_host(StateSpace(A, B, C, D), e, np.zeros(A.shape[0]))
+    hb, ha = scipy.signal.butter(2, VAR.high_pass, "high", fs=1)
     for c in range(3):
-        a, b = np.r_[1.0, -np.asarray(VAR.ar[c])], np.array([VAR.std[c]])
-        ref = scipy.signal.lfilter(b, a, e[:, c], zi=scipy.signal.lfiltic(b, a, x0[c]))[0]
-        np.testing.assert_allclose(h[:, c], ref, rtol=0, atol=1e-10 * np.abs(h).max())
-    for c in range(3):
-        v = list(x0[c][::-1])  # oldest first
-        for t in range(50):
-            v.append(float(np.dot(VAR.ar[c], v[::-1][: VAR.order])) + VAR.std[c] * e[t, c])
-        np.testing.assert_allclose(h[:50, c], v[VAR.order :], rtol=0, atol=1e-12 * np.abs(h).max())
+        ref = scipy.signal.lfilter(hb, ha, scipy.signal.lfilter([VAR.std[c]], np.r_[1.0, -np.asarray(VAR.ar[c])], e[:, c]))
+        k = got[:, c] @ ref / (ref @ ref)
+        np.testing.assert_allclose(got[:, c], k * ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+        assert 1.0 < k < 2.0  # the high-pass removed some variance, which the scale restores
 
 
 def test_stationary_covariance_equals_scipy():
@@ -73,6 +77,12 @@ def test_stationary_covariance_equals_scipy():
 def test_the_process_starts_stationary():
     """The first frame varies over seeds as much as any later one: the stationary std."""
     want = VAR.stationary_std()
+    # the fitted AR variance, kept through the high-pass (scipy's Lyapunov solver on the AR alone)
+    for c in range(3):
+        Ac = np.diag(np.ones(VAR.order - 1), -1)
+        Ac[0] = VAR.ar[c]
+        P = scipy.linalg.solve_discrete_lyapunov(Ac, np.outer(np.eye(VAR.order)[0], np.eye(VAR.order)[0]) * VAR.std[c] ** 2)
+        assert want[c] == pytest.approx(math.sqrt(np.asarray(VAR.ar[c]) @ P @ np.asarray(VAR.ar[c]) + VAR.std[c] ** 2), rel=1e-9)
     first = jax.vmap(lambda s: V.sample(VAR, s, 1, jnp, jnp.float64)[0])(jnp.arange(20000, dtype=jnp.uint32))
     np.testing.assert_allclose(np.asarray(first).std(0), want, rtol=0.03)
     long = V.sample(VAR, 0, 200_000, np, np.float64)
@@ -111,11 +121,13 @@ def test_fit_recovers_the_process():
 @pytest.mark.user_input
 def test_variation_checks_its_processes():
     with pytest.raises(ValueError, match="stationary"):
-        V.Variation(ar=((1.0,),) * 3, std=(1.0, 1.0, 1.0))
+        V.Variation(ar=((1.0,),) * 3, std=(1.0, 1.0, 1.0), high_pass=0.01)
     with pytest.raises(ValueError, match="stds must be finite"):
-        V.Variation(ar=((0.5,),) * 3, std=(1.0, -1.0, 1.0))
+        V.Variation(ar=((0.5,),) * 3, std=(1.0, -1.0, 1.0), high_pass=0.01)
     with pytest.raises(ValueError, match="three axes"):
-        V.Variation(ar=((0.5,),) * 2, std=(1.0, 1.0))
+        V.Variation(ar=((0.5,),) * 2, std=(1.0, 1.0), high_pass=0.01)
+    with pytest.raises(ValueError, match="high_pass must lie"):
+        V.Variation(ar=((0.5,),) * 3, std=(1.0, 1.0, 1.0), high_pass=0.5)
     assert V.Variation.from_dict(VAR.to_dict()) == VAR
 
 
@@ -126,6 +138,16 @@ def model():
 
 def _line(model, seconds=20.0, v=1.2):
     return loco.path_from_spec(f"line {v * seconds:g}", speed=v, fps=model.fps, height=float(model.pelvis_height))
+
+
+def test_shipped_variation_has_no_slow_wander(model):
+    """Little power below the cut-off, where the fitted (high-passed) data had none: an
+    all-pole model alone put 15-37 % there, the sideways one peaking at 0 Hz."""
+    x = V.sample(model.variation, 0, 2**18, np, np.float64)
+    f = np.fft.rfftfreq(x.shape[0], 1 / model.fps)
+    power = np.abs(np.fft.rfft(x - x.mean(0), axis=0)) ** 2
+    low = power[(f > 0) & (f < 0.3)].sum(0) / power[f > 0].sum(0)
+    assert np.all(low < 0.03), low
 
 
 def test_shipped_model_varies_each_stride(model):

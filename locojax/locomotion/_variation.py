@@ -11,7 +11,12 @@ independent stationary autoregressive processes (forward, left, up; heading fram
 fitted by Yule-Walker to the training trials' residual zig-zag (the recorded one less
 the model's, high-passed at `HIGH_PASS_HZ`) on their straight frames (turn rate below
 ``_metrics.STRAIGHT_RATE``): in turns the residual also holds the model's own error on
-the turn, which is not stride-to-stride variation. It is added to the zig-zag of an
+the turn, which is not stride-to-stride variation. An all-pole model cannot reproduce
+the high-pass's zero at 0 Hz: the shipped model's put 15-37 % of their power below
+0.7 Hz (the sideways one peaked at 0 Hz), a slow wander of the pelvis path that the
+fitted data do not have. So the processes pass through a second-order Butterworth
+high-pass at the same cut-off, with the innovations scaled so that each keeps the fitted
+variance (below 0.7 Hz then 2.7-8.3 % of the power, below 0.3 Hz 0.1-0.2 %). The result is added to the zig-zag of an
 artificial path.
 
 The innovations e_t are uniform with unit variance, drawn by a counter-based hash of
@@ -46,10 +51,13 @@ MIN_FRAMES = 240
 @dataclasses.dataclass(frozen=True)
 class Variation:
     """Three stationary AR(p) processes: ``ar[c]`` the coefficients a_1..a_p of axis c
-    (forward, left, up), ``std[c]`` its innovation std (m)."""
+    (forward, left, up), ``std[c]`` its innovation std (m), and ``high_pass`` the cut-off
+    of the high-pass they pass through (cycles per frame: `HIGH_PASS_HZ` over the frame
+    rate)."""
 
     ar: tuple[tuple[float, ...], ...]
     std: tuple[float, ...]
+    high_pass: float
 
     def __post_init__(self):
         if len(self.ar) != 3 or len(self.std) != 3 or len({len(a) for a in self.ar}) != 1:
@@ -59,28 +67,42 @@ class Variation:
             raise ValueError("Variation: the AR processes must be stationary (roots inside the unit circle)")
         if not all(math.isfinite(s) and s >= 0 for s in self.std):
             raise ValueError(f"Variation: innovation stds must be finite and >= 0, got {self.std}")
+        if not (math.isfinite(self.high_pass) and 0 < self.high_pass < 0.5):
+            raise ValueError(f"Variation: high_pass must lie in (0, 0.5) cycles per frame, got {self.high_pass}")
 
     @property
     def order(self) -> int:
         return len(self.ar[0])
 
     def stationary_std(self) -> np.ndarray:
-        """(3,) std (m) of each axis's process."""
+        """(3,) std (m) of each axis's output: that of its AR process."""
         A, B, C, D, L = self.system()
         return np.sqrt(np.diag(C @ (L @ L.T) @ C.T + D @ D.T))
 
     def system(self):
-        """(A, B, C, D, L) in float64: x_{t+1} = A x_t + B e_t, v_t = C x_t + D e_t, the
-        state x_t = [v_{t-1} .. v_{t-p}] per axis, and L a square root (L L^T = P) of
-        the stationary covariance P of x."""
-        return _system(self.ar, self.std)
+        """(A, B, C, D, L) in float64: x_{t+1} = A x_t + B e_t, v_t = C x_t + D e_t, with
+        the state x_t = [AR state [v_{t-1} .. v_{t-p}] per axis; high-pass state, two
+        per axis], and L a square root (L L^T = P) of the stationary covariance P of x."""
+        return _system(self.ar, self.std, self.high_pass)
 
     def to_dict(self) -> dict:
-        return {"ar": [list(a) for a in self.ar], "std": list(self.std)}
+        return {"ar": [list(a) for a in self.ar], "std": list(self.std), "high_pass": self.high_pass}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Variation":
-        return cls(ar=tuple(tuple(float(x) for x in a) for a in d["ar"]), std=tuple(float(x) for x in d["std"]))
+        return cls(
+            ar=tuple(tuple(float(x) for x in a) for a in d["ar"]),
+            std=tuple(float(x) for x in d["std"]),
+            high_pass=float(d["high_pass"]),
+        )
+
+
+def butter2_high_pass(cutoff: float) -> tuple[np.ndarray, np.ndarray]:
+    """(b, a) of the second-order Butterworth high-pass at ``cutoff`` cycles per frame
+    (bilinear transform, as ``scipy.signal.butter(2, cutoff, "high", fs=1)``), NumPy only."""
+    k = math.tan(math.pi * cutoff)
+    n = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
+    return np.array([n, -2.0 * n, n]), np.array([1.0, 2.0 * (k * k - 1.0) * n, (1.0 - math.sqrt(2.0) * k + k * k) * n])
 
 
 def _companion(ar: np.ndarray) -> np.ndarray:
@@ -107,19 +129,33 @@ def _stationary_covariance(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=16)
-def _system(ar: tuple, std: tuple):
+def _system(ar: tuple, std: tuple, high_pass: float):
     a = np.asarray(ar, np.float64)
     p = a.shape[1]
+    # the AR processes: x+ = A x + B e, v = C x + D e
     A = _companion(a)
     B, C, D = np.zeros((3 * p, 3)), np.zeros((3, 3 * p)), np.diag(np.asarray(std, np.float64))
     for c in range(3):
         B[c * p, c] = std[c]
         C[c, c * p : (c + 1) * p] = a[c]
-    P = _stationary_covariance(A, B @ B.T)
+    var = np.diag(C @ _stationary_covariance(A, B @ B.T) @ C.T + D @ D.T)
+    # the high-pass of each axis, transposed direct form II: y = b0 v + s1,
+    # s1+ = (b1 - a1 b0) v - a1 s1 + s2, s2+ = (b2 - a2 b0) v - a2 s1
+    b, f = butter2_high_pass(high_pass)
+    Ah, Bh = np.array([[-f[1], 1.0], [-f[2], 0.0]]), np.array([b[1] - f[1] * b[0], b[2] - f[2] * b[0]])
+    Ahs, Bhs, Chs = np.kron(np.eye(3), Ah), np.kron(np.eye(3), Bh[:, None]), np.kron(np.eye(3), [[1.0, 0.0]])
+    # in series: [AR state; high-pass state]
+    A2 = np.block([[A, np.zeros((3 * p, 6))], [Bhs @ C, Ahs]])
+    B2, C2, D2 = np.concatenate([B, Bhs @ D]), np.concatenate([b[0] * C, Chs], axis=1), b[0] * D
+    # innovations scaled so that each axis keeps its AR variance, the fitted one
+    out = np.diag(C2 @ _stationary_covariance(A2, B2 @ B2.T) @ C2.T + D2 @ D2.T)
+    scale = np.sqrt(np.divide(var, out, out=np.zeros(3), where=out > 0))
+    B2, D2 = B2 * scale[None, :], D2 * scale[None, :]
+    P = _stationary_covariance(A2, B2 @ B2.T)
     # P is positive semi-definite (singular for a zero std): the eigen-square-root
     w, V = np.linalg.eigh((P + P.T) / 2)
     L = V * np.sqrt(np.maximum(w, 0.0))[None, :]
-    return A, B, C, D, L
+    return A2, B2, C2, D2, L
 
 
 def fit_variation(residuals, turns, fps: float, straight_rate: float) -> Variation | None:
@@ -151,7 +187,11 @@ def fit_variation(residuals, turns, fps: float, straight_rate: float) -> Variati
     ac /= n
     coef = np.stack([scipy.linalg.solve_toeplitz(ac[c, :p], ac[c, 1:]) for c in range(3)])
     innov = np.sqrt(np.maximum(ac[:, 0] - np.sum(coef * ac[:, 1:], axis=1), 0.0))
-    return Variation(ar=tuple(tuple(float(x) for x in a) for a in coef), std=tuple(float(s) for s in innov))
+    return Variation(
+        ar=tuple(tuple(float(x) for x in a) for a in coef),
+        std=tuple(float(s) for s in innov),
+        high_pass=HIGH_PASS_HZ / fps,
+    )
 
 
 # lowbias32 (C. Wellons' integer hash search): a bijection of uint32 with low bias.
