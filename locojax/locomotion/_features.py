@@ -66,7 +66,7 @@ def path_features(preset: Preset, phase, speed, turn):
         cols += [v * z, v]
     if preset.turning:
         cols.append(xp.clip(speed * turn, -MAX_LATERAL_ACCELERATION, MAX_LATERAL_ACCELERATION)[:, None])
-    return xp.concatenate(cols, axis=1) if len(cols) > 1 else z
+    return xp.concatenate(cols, axis=1)
 
 
 def ps_input(preset: Preset, full, feats):
